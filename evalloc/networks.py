@@ -1,0 +1,330 @@
+"""The common phenotype: a feed-forward network stored as flat arrays.
+
+NEAT genomes compile to a :class:`Network`; the fixed-topology policies of CMA-ES and
+the evolution strategy map their parameter vectors onto one (:func:`linear_network`,
+:func:`mlp_network`). Domain kernels take the arrays of a network and run whole
+episodes in compiled code, calling :func:`forward_into` once per step.
+
+Layout. Nodes are numbered ``0 .. n_nodes - 1``; the first ``n_inputs`` are the
+inputs. Every other node that is evaluated appears once in ``order`` (a topological
+order), and its incoming connections are ``sources[conn_ptr[k]:conn_ptr[k + 1]]``
+with the matching ``weights`` for the node ``order[k]``. A node's value is
+``activation(bias[node] + sum(weights * values[sources]))``. ``outputs`` lists the
+output nodes in action order. A node that is never evaluated (an output without
+incoming connections, say) keeps the value of its activation at its bias.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+# Activation codes, one per node (np.int64 array ``activation``).
+IDENTITY = 0
+SIGMOID = 1  # NEAT's steepened sigmoid 1 / (1 + exp(-4.9 x)) (Stanley and Miikkulainen 2002)
+TANH = 2
+RELU = 3
+ACTIVATIONS = {"identity": IDENTITY, "sigmoid": SIGMOID, "tanh": TANH, "relu": RELU}
+
+SIGMOID_SLOPE = 4.9
+
+
+@dataclass(frozen=True, eq=False)
+class Network:
+    """A feed-forward network as flat arrays (see the module docstring for the layout).
+
+    Build one with :meth:`from_edges`, :func:`linear_network` or :func:`mlp_network`
+    rather than by hand; those check the layout.
+    """
+
+    n_inputs: int
+    order: np.ndarray  # (n_eval,), int64: evaluated nodes, topologically sorted
+    conn_ptr: np.ndarray  # (n_eval + 1,), int64: CSR offsets into sources/weights
+    sources: np.ndarray  # (n_conn,), int64: source node of each incoming connection
+    weights: np.ndarray  # (n_conn,), float64
+    bias: np.ndarray  # (n_nodes,), float64
+    activation: np.ndarray  # (n_nodes,), int64: activation code per node
+    outputs: np.ndarray  # (n_outputs,), int64: output nodes in action order
+
+    @property
+    def n_nodes(self) -> int:
+        return int(self.bias.shape[0])
+
+    @property
+    def n_outputs(self) -> int:
+        return int(self.outputs.shape[0])
+
+    @property
+    def n_connections(self) -> int:
+        return int(self.sources.shape[0])
+
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        """The arrays compiled kernels take, in the order :func:`forward_into` takes them."""
+        return (
+            self.order,
+            self.conn_ptr,
+            self.sources,
+            self.weights,
+            self.bias,
+            self.activation,
+            self.outputs,
+        )
+
+    def forward(self, x: np.ndarray) -> np.ndarray:
+        """Outputs for one input vector, through the compiled forward pass."""
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        if x.shape != (self.n_inputs,):
+            raise ValueError(
+                f"network expects an input vector of shape ({self.n_inputs},), got {x.shape}"
+            )
+        values = np.empty(self.n_nodes)
+        out = np.empty(self.n_outputs)
+        forward_into(x, values, *self.arrays(), out)
+        return out
+
+    def check_io(self, n_inputs: int, n_outputs: int, what: str) -> None:
+        """Raise ``ValueError`` unless the network has the given input and output sizes."""
+        if self.n_inputs != n_inputs or self.n_outputs != n_outputs:
+            raise ValueError(
+                f"{what} needs a network with {n_inputs} inputs and {n_outputs} outputs; "
+                f"this one has {self.n_inputs} inputs and {self.n_outputs} outputs"
+            )
+
+    @classmethod
+    def from_edges(
+        cls,
+        n_inputs: int,
+        output_ids: Sequence[int],
+        edges: Iterable[tuple[int, int, float]],
+        bias: dict[int, float] | None = None,
+        activation: dict[int, int] | int = SIGMOID,
+    ) -> Network:
+        """Compile a graph given by node ids and weighted edges.
+
+        Args:
+            n_inputs: input nodes are the ids ``0 .. n_inputs - 1``.
+            output_ids: ids of the output nodes, in action order.
+            edges: ``(source_id, target_id, weight)`` for every enabled connection.
+                Ids other than inputs and outputs are hidden nodes. Edges into an
+                input, or edges that form a cycle, are rejected.
+            bias: bias per non-input node id (default 0).
+            activation: one activation code for every non-input node, or one per id.
+
+        Returns:
+            The network, with nodes renumbered: inputs first, then outputs, then
+            hidden nodes in ascending id order.
+        """
+        bias = bias or {}
+        edges = list(edges)
+        ids = set(range(n_inputs)) | set(output_ids)
+        for s, t, _ in edges:
+            ids.add(s)
+            ids.add(t)
+            if t < n_inputs:
+                raise ValueError(f"edge {s}->{t} enters input node {t}; inputs take no edges")
+        hidden = sorted(i for i in ids if i >= n_inputs and i not in set(output_ids))
+        index = {i: i for i in range(n_inputs)}
+        for k, i in enumerate(list(output_ids) + hidden):
+            index[i] = n_inputs + k
+        n_nodes = len(index)
+
+        incoming: list[list[tuple[int, float]]] = [[] for _ in range(n_nodes)]
+        for s, t, w in edges:
+            incoming[index[t]].append((index[s], float(w)))
+        order = _topological_order(n_inputs, n_nodes, incoming)
+
+        conn_ptr = np.zeros(len(order) + 1, dtype=np.int64)
+        sources: list[int] = []
+        weights: list[float] = []
+        for k, node in enumerate(order):
+            for s, w in incoming[node]:
+                sources.append(s)
+                weights.append(w)
+            conn_ptr[k + 1] = len(sources)
+        bias_arr = np.zeros(n_nodes)
+        act_arr = np.full(n_nodes, IDENTITY, dtype=np.int64)
+        for i, k in index.items():
+            if i >= n_inputs:
+                bias_arr[k] = bias.get(i, 0.0)
+                act_arr[k] = activation if isinstance(activation, int) else activation[i]
+        return cls(
+            n_inputs=n_inputs,
+            order=np.asarray(order, dtype=np.int64),
+            conn_ptr=conn_ptr,
+            sources=np.asarray(sources, dtype=np.int64),
+            weights=np.asarray(weights, dtype=np.float64),
+            bias=bias_arr,
+            activation=act_arr,
+            outputs=np.arange(n_inputs, n_inputs + len(output_ids), dtype=np.int64),
+        )
+
+
+def _topological_order(
+    n_inputs: int, n_nodes: int, incoming: list[list[tuple[int, float]]]
+) -> list[int]:
+    """Non-input nodes in an order where every node follows its sources (Kahn)."""
+    pending = [len({s for s, _ in incoming[n] if s >= n_inputs}) for n in range(n_nodes)]
+    users: list[list[int]] = [[] for _ in range(n_nodes)]
+    for n in range(n_inputs, n_nodes):
+        for s in {s for s, _ in incoming[n]}:
+            if s >= n_inputs:
+                users[s].append(n)
+    ready = [n for n in range(n_inputs, n_nodes) if pending[n] == 0]
+    order: list[int] = []
+    while ready:
+        n = ready.pop(0)
+        order.append(n)
+        for u in users[n]:
+            pending[u] -= 1
+            if pending[u] == 0:
+                ready.append(u)
+    if len(order) != n_nodes - n_inputs:
+        raise ValueError("the connections form a cycle; only feed-forward networks are allowed")
+    return order
+
+
+@numba.njit(cache=True, inline="always")
+def _activate(code: int, s: float) -> float:
+    if code == SIGMOID:
+        return 1.0 / (1.0 + np.exp(-SIGMOID_SLOPE * s))
+    if code == TANH:
+        return np.tanh(s)
+    if code == RELU:
+        return s if s > 0.0 else 0.0
+    return s
+
+
+@numba.njit(cache=True)
+def forward_into(x, values, order, conn_ptr, sources, weights, bias, activation, outputs, out):  # type: ignore[no-untyped-def]
+    """Compiled forward pass: fill ``out`` with the outputs for input ``x``.
+
+    ``values`` is scratch space of length ``n_nodes``. Callable from other numba code,
+    which is how the domain kernels run a policy without returning to Python.
+    """
+    n_in = x.shape[0]
+    for i in range(n_in):
+        values[i] = x[i]
+    for i in range(n_in, values.shape[0]):
+        values[i] = _activate(activation[i], bias[i])
+    for k in range(order.shape[0]):
+        node = order[k]
+        s = bias[node]
+        for j in range(conn_ptr[k], conn_ptr[k + 1]):
+            s += weights[j] * values[sources[j]]
+        values[node] = _activate(activation[node], s)
+    for o in range(outputs.shape[0]):
+        out[o] = values[outputs[o]]
+
+
+def forward_reference(net: Network, x: np.ndarray) -> np.ndarray:
+    """Plain numpy forward pass, the readable reference for :func:`forward_into`."""
+    values = np.zeros(net.n_nodes)
+    values[: net.n_inputs] = x
+    hidden_and_outputs = np.arange(net.n_inputs, net.n_nodes)
+    values[hidden_and_outputs] = [
+        _activate_reference(int(net.activation[i]), float(net.bias[i])) for i in hidden_and_outputs
+    ]
+    for k, node in enumerate(net.order):
+        lo, hi = net.conn_ptr[k], net.conn_ptr[k + 1]
+        s = net.bias[node] + np.dot(net.weights[lo:hi], values[net.sources[lo:hi]])
+        values[node] = _activate_reference(int(net.activation[node]), float(s))
+    return values[net.outputs]
+
+
+def _activate_reference(code: int, s: float) -> float:
+    if code == SIGMOID:
+        return float(1.0 / (1.0 + np.exp(-SIGMOID_SLOPE * s)))
+    if code == TANH:
+        return float(np.tanh(s))
+    if code == RELU:
+        return max(s, 0.0)
+    return s
+
+
+def linear_n_params(n_inputs: int, n_outputs: int) -> int:
+    """Length of the parameter vector of :func:`linear_network`."""
+    return n_outputs * (n_inputs + 1)
+
+
+def linear_network(params: np.ndarray, n_inputs: int, n_outputs: int) -> Network:
+    """A linear policy ``W x + b`` from a flat parameter vector.
+
+    ``params`` is ``W`` (``n_outputs x n_inputs``, row-major) followed by ``b``.
+    """
+    return mlp_network(params, n_inputs, (), n_outputs)
+
+
+def mlp_n_params(n_inputs: int, hidden: Sequence[int], n_outputs: int) -> int:
+    """Length of the parameter vector of :func:`mlp_network`."""
+    sizes = [n_inputs, *hidden, n_outputs]
+    return sum(sizes[i + 1] * (sizes[i] + 1) for i in range(len(sizes) - 1))
+
+
+def mlp_network(
+    params: np.ndarray,
+    n_inputs: int,
+    hidden: Sequence[int],
+    n_outputs: int,
+    hidden_activation: str = "tanh",
+) -> Network:
+    """A dense MLP with identity outputs from a flat parameter vector.
+
+    The vector holds, layer by layer, the weight matrix (``fan_out x fan_in``,
+    row-major, as ``torch.nn.Linear.weight``) followed by the bias vector, so a torch
+    ``nn.Sequential`` of ``Linear`` layers flattens onto it directly.
+    """
+    params = np.asarray(params, dtype=np.float64).ravel()
+    expected = mlp_n_params(n_inputs, hidden, n_outputs)
+    if params.shape[0] != expected:
+        raise ValueError(
+            f"an MLP {n_inputs}-{'-'.join(map(str, hidden)) or '0'}-{n_outputs} has "
+            f"{expected} parameters, got a vector of {params.shape[0]}"
+        )
+    if hidden_activation not in ACTIVATIONS:
+        raise ValueError(f"hidden_activation must be one of {sorted(ACTIVATIONS)}")
+    sizes = [n_inputs, *hidden, n_outputs]
+    # Node numbering: inputs, outputs, then hidden layers in order (as from_edges does).
+    layer_start = [0]
+    next_id = n_inputs + n_outputs
+    for h in hidden:
+        layer_start.append(next_id)
+        next_id += h
+    layer_start.append(n_inputs)
+    n_nodes = next_id
+    order: list[int] = []
+    conn_ptr = [0]
+    sources: list[np.ndarray] = []
+    weights: list[np.ndarray] = []
+    bias = np.zeros(n_nodes)
+    activation = np.full(n_nodes, IDENTITY, dtype=np.int64)
+    offset = 0
+    for layer in range(len(sizes) - 1):
+        fan_in, fan_out = sizes[layer], sizes[layer + 1]
+        w = params[offset : offset + fan_in * fan_out].reshape(fan_out, fan_in)
+        offset += fan_in * fan_out
+        b = params[offset : offset + fan_out]
+        offset += fan_out
+        src = np.arange(layer_start[layer], layer_start[layer] + fan_in, dtype=np.int64)
+        is_output = layer == len(sizes) - 2
+        for r in range(fan_out):
+            node = layer_start[layer + 1] + r
+            order.append(node)
+            sources.append(src)
+            weights.append(w[r])
+            conn_ptr.append(conn_ptr[-1] + fan_in)
+            bias[node] = b[r]
+            if not is_output:
+                activation[node] = ACTIVATIONS[hidden_activation]
+    return Network(
+        n_inputs=n_inputs,
+        order=np.asarray(order, dtype=np.int64),
+        conn_ptr=np.asarray(conn_ptr, dtype=np.int64),
+        sources=np.concatenate(sources) if sources else np.zeros(0, dtype=np.int64),
+        weights=np.concatenate(weights) if weights else np.zeros(0),
+        bias=bias,
+        activation=activation,
+        outputs=np.arange(n_inputs, n_inputs + n_outputs, dtype=np.int64),
+    )
