@@ -1,0 +1,197 @@
+"""The on-line loop: a searcher, an allocator and a domain, episode by episode.
+
+Every episode of a run is real (Whiteson and Stone 2006, section 1): the loop records
+the return of each one, in order, and which candidate ran it. Before every episode the
+allocator chooses the candidate; after the generation's budget is spent the searcher is
+told the allocator's estimates and breeds the next generation. At the end the final
+generation's champion (its best estimate among evaluated candidates) is scored over
+further episodes, the paper's off-line metric (section 5).
+
+Randomness: one ``seed`` is split with ``numpy.random.SeedSequence`` into independent
+streams for the allocator, the episodes and the champion's evaluation. The episodes of
+a generation are drawn before it starts, so the j-th episode of a generation meets the
+same start state (mountain car) or job stream (scheduling) whichever candidate runs
+it: allocators compared with the same seed face common random numbers.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from evalloc.allocators.base import EvaluationAllocator
+from evalloc.searchers.base import Searcher
+
+CHAMPION_EPISODES = 1000  # the paper's off-line evaluation (section 5)
+
+
+@dataclass(frozen=True)
+class GenerationSummary:
+    """What one generation did; passed to the loop's callback as it ends."""
+
+    generation: int
+    mean_return: float  # mean return of this generation's episodes
+    best_estimate: float  # highest estimated mean among evaluated candidates
+    best_index: int  # that candidate's index in the generation
+    counts: np.ndarray  # (K,), int64: episodes per candidate
+    info: dict[str, float]  # the searcher's extras (NEAT: n_species, threshold)
+    wall_seconds: float  # since the run started
+
+
+@dataclass
+class RunRecord:
+    """Everything a run measured, in order.
+
+    ``returns[t]`` is the return of the t-th episode of the run and ``choices[t]`` the
+    index, within its generation, of the candidate that ran it; episode ``t`` belongs
+    to generation ``t // episodes_per_generation``.
+    """
+
+    returns: np.ndarray  # (G * e,), float64
+    choices: np.ndarray  # (G * e,), int32
+    generations: list[GenerationSummary]
+    champion: Any  # the final champion's policy (a Network on the fast path)
+    champion_returns: np.ndarray  # (champion_episodes,), float64
+    episodes_per_generation: int
+    wall_seconds: float
+    config: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def online_mean_return(self) -> float:
+        """Mean return per episode over the whole run (the on-line metric)."""
+        return float(self.returns.mean())
+
+    @property
+    def champion_mean_return(self) -> float:
+        """The final champion's mean return over its further episodes (off-line metric)."""
+        return float(self.champion_returns.mean())
+
+    @property
+    def counts(self) -> np.ndarray:
+        """(G, K) int64: episodes per candidate in every generation."""
+        return np.stack([g.counts for g in self.generations])
+
+
+def run_online(
+    searcher: Searcher,
+    allocator: EvaluationAllocator,
+    domain: Any,
+    generations: int,
+    episodes_per_generation: int,
+    seed: int,
+    champion_episodes: int = CHAMPION_EPISODES,
+    callback: Callable[[GenerationSummary], None] | None = None,
+) -> RunRecord:
+    """Run on-line policy search and record every episode.
+
+    Args:
+        searcher: proposes candidates (ask) and learns from estimates (tell).
+        allocator: chooses which candidate runs each episode.
+        domain: has ``n_inputs``, ``n_outputs``, ``draw_starts(rng, n)`` and
+            ``episode(policy, start) -> (return, length)``; the built-in domains
+            (``evalloc.domains``) and the general gymnasium path both do.
+        generations: number of generations, at least 1.
+        episodes_per_generation: the per-generation budget ``e``, at least 1.
+        seed: seeds the allocator, the episodes and the champion's evaluation (the
+            searcher carries its own generator).
+        champion_episodes: further episodes for the final champion (0 skips it).
+        callback: called with each generation's summary as it ends.
+
+    Returns:
+        The run record.
+
+    Raises:
+        ValueError: for counts that are not positive integers, a policy whose inputs
+            or outputs do not fit the domain, or a non-finite episode return (the
+            message names the generation, episode and candidate).
+    """
+    for name, value, low in (
+        ("generations", generations, 1),
+        ("episodes_per_generation", episodes_per_generation, 1),
+        ("champion_episodes", champion_episodes, 0),
+    ):
+        if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < low:
+            raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    allocator_rng, episode_rng, champion_rng = (
+        np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3)
+    )
+    e = int(episodes_per_generation)
+    returns = np.empty(generations * e)
+    choices = np.empty(generations * e, dtype=np.int32)
+    summaries: list[GenerationSummary] = []
+    began = time.perf_counter()
+    best_policy: Any = None
+
+    for g in range(generations):
+        candidates = searcher.ask()
+        policies = [searcher.policy(c) for c in candidates]
+        _check_policies(policies, domain)
+        allocator.start(len(candidates), e)
+        starts = domain.draw_starts(episode_rng, e)
+        episode, select, observe = domain.episode, allocator.select, allocator.observe
+        offset = g * e
+        for j in range(e):
+            i = select(allocator_rng)
+            ret = episode(policies[i], starts[j])[0]
+            if not math.isfinite(ret):
+                raise ValueError(
+                    f"episode {j} of generation {g} (candidate {i}) returned {ret}; "
+                    "returns must be finite numbers"
+                )
+            observe(i, ret)
+            returns[offset + j] = ret
+            choices[offset + j] = i
+        estimates = allocator.estimates()
+        evaluated = estimates.count > 0
+        best = int(np.flatnonzero(evaluated)[np.argmax(estimates.mean[evaluated])])
+        best_policy = policies[best]
+        searcher.tell(estimates)
+        summary = GenerationSummary(
+            generation=g,
+            mean_return=float(returns[offset : offset + e].mean()),
+            best_estimate=float(estimates.mean[best]),
+            best_index=best,
+            counts=estimates.count.copy(),
+            info=dict(searcher.info()),
+            wall_seconds=time.perf_counter() - began,
+        )
+        summaries.append(summary)
+        if callback is not None:
+            callback(summary)
+
+    champion_returns = evaluate_policy(domain, best_policy, champion_episodes, champion_rng)
+    return RunRecord(
+        returns=returns,
+        choices=choices,
+        generations=summaries,
+        champion=best_policy,
+        champion_returns=champion_returns,
+        episodes_per_generation=e,
+        wall_seconds=time.perf_counter() - began,
+    )
+
+
+def evaluate_policy(
+    domain: Any, policy: Any, n_episodes: int, rng: np.random.Generator
+) -> np.ndarray:
+    """Returns of ``policy`` over ``n_episodes`` fresh episodes of ``domain``."""
+    if n_episodes == 0:
+        return np.zeros(0)
+    starts = domain.draw_starts(rng, n_episodes)
+    batch = getattr(domain, "episodes", None)
+    if batch is not None:
+        return np.asarray(batch(policy, starts)[0], dtype=np.float64)
+    return np.array([domain.episode(policy, s)[0] for s in starts], dtype=np.float64)
+
+
+def _check_policies(policies: list[Any], domain: Any) -> None:
+    """Fail before any episode when a network does not fit the domain."""
+    for policy in policies:
+        check_io = getattr(policy, "check_io", None)
+        if check_io is not None:
+            check_io(domain.n_inputs, domain.n_outputs, f"the {domain.name} domain")
