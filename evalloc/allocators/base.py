@@ -1,0 +1,369 @@
+"""The allocator contract and the running statistics every allocator reads.
+
+An *evaluation allocator* decides, before every episode of a generation, which
+candidate runs next (Whiteson and Stone, "On-line evolutionary computation for
+reinforcement learning in stochastic domains", GECCO 2006, Section 3). The contract,
+stated once here and honoured by every allocator in :data:`evalloc.allocators.ALLOCATORS`::
+
+    alloc.start(n_candidates, budget)        # a new generation
+    for _ in range(budget):
+        i = alloc.select(rng)                # which candidate runs next (now pending)
+        alloc.observe(i, run_episode(i))     # its return; clears the pending pick
+    est = alloc.estimates()                  # means, counts, stds, standard errors
+
+``select_batch(k, rng)`` makes ``k`` picks at once for ``k`` parallel workers; each is
+*pending* until its return is observed. Pending picks count against the budget, and
+each allocator says in its docstring how they enter its rule. Every ``observe`` must
+answer one pending pick of that candidate.
+
+:class:`RunningStats` keeps, per candidate, the count, mean and sum of squared
+deviations (Welford 1962), updated in place in O(1) per observation; no allocator keeps
+its own copy of counts.
+"""
+
+from __future__ import annotations
+
+import math
+import operator
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Estimates:
+    """Per-candidate fitness estimates, what an allocator hands the search method.
+
+    Searchers rank candidates with ``count == 0`` last.
+    """
+
+    mean: np.ndarray  # (K,), float64: NaN where count == 0
+    count: np.ndarray  # (K,), int64: episodes observed
+    std: np.ndarray  # (K,), float64: sample std (ddof=1), NaN where count < 2
+    sem: np.ndarray  # (K,), float64: std / sqrt(count), NaN where count < 2
+
+
+@dataclass(frozen=True)
+class Prior:
+    """Beliefs about a generation's candidates before any episode (e.g. carried over
+    from their parents). The paper's four allocators accept and ignore it.
+    """
+
+    mean: np.ndarray  # (K,), float64
+    std: np.ndarray  # (K,), float64, >= 0
+
+    def __post_init__(self) -> None:
+        mean = np.asarray(self.mean, dtype=np.float64)
+        std = np.asarray(self.std, dtype=np.float64)
+        if mean.ndim != 1 or std.shape != mean.shape:
+            raise ValueError(
+                f"a Prior needs 1-D mean and std of the same length; got shapes "
+                f"{mean.shape} and {std.shape}"
+            )
+        if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(std)) and np.all(std >= 0)):
+            raise ValueError("a Prior needs finite means and finite, non-negative stds")
+        object.__setattr__(self, "mean", mean)
+        object.__setattr__(self, "std", std)
+
+
+class RunningStats:
+    """Count, mean and sum of squared deviations per candidate, plus the budget.
+
+    Updated in place by :meth:`push` (Welford's algorithm: one pass, O(1), stable for
+    large returns such as -10,000 per episode). Allocators read these arrays; users
+    should treat them as read-only.
+
+    Attributes:
+        count: (K,) int64, episodes observed per candidate.
+        mean: (K,) float64, sample mean per candidate (0 where count == 0).
+        m2: (K,) float64, sum of squared deviations from the mean per candidate.
+        pending: (K,) int64, picks selected but not yet observed, per candidate.
+        budget: episodes this generation may use.
+        spent: episodes observed so far.
+        n_pending: picks in flight, ``pending.sum()``.
+        n_observed: candidates with ``count >= 1``.
+        m2_total: ``m2.sum()``, kept incrementally for the pooled standard deviation.
+    """
+
+    def __init__(self, n_candidates: int, budget: int) -> None:
+        self.n_candidates = n_candidates
+        self.count = np.zeros(n_candidates, dtype=np.int64)
+        self.mean = np.zeros(n_candidates, dtype=np.float64)
+        self.m2 = np.zeros(n_candidates, dtype=np.float64)
+        self.pending = np.zeros(n_candidates, dtype=np.int64)
+        self.budget = budget
+        self.spent = 0
+        self.n_pending = 0
+        self.n_observed = 0
+        # A sum of non-negative Welford increments, so keeping it incrementally loses
+        # nothing to cancellation.
+        self.m2_total = 0.0
+
+    @property
+    def remaining(self) -> int:
+        """Episodes not yet spent or in flight: ``budget - spent - n_pending``."""
+        return self.budget - self.spent - self.n_pending
+
+    def push(self, i: int, x: float) -> None:
+        """Add one return ``x`` of candidate ``i`` (no checks: the caller validated)."""
+        c = self.count.item(i) + 1
+        self.count[i] = c
+        old = self.mean.item(i)
+        delta = x - old
+        new = old + delta / c
+        self.mean[i] = new
+        increment = delta * (x - new)  # Welford: m2 += (x - old mean) (x - new mean)
+        self.m2[i] = self.m2.item(i) + increment
+        self.m2_total += increment
+        self.spent += 1
+        if c == 1:
+            self.n_observed += 1
+
+    def pooled_std(self) -> float:
+        """Pooled within-candidate sample standard deviation of the generation.
+
+        ``sqrt(sum_i m2_i / sum_i (count_i - 1))`` over candidates with at least one
+        episode (those with one contribute nothing), NaN while no candidate has two.
+        """
+        dof = self.spent - self.n_observed
+        return math.sqrt(self.m2_total / dof) if dof > 0 else math.nan
+
+    def estimates(self) -> Estimates:
+        """A snapshot of the per-candidate estimates (copies, safe to keep)."""
+        count = self.count.copy()
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = np.where(count > 0, self.mean, np.nan)
+            std = np.where(count > 1, np.sqrt(self.m2 / (count - 1)), np.nan)
+            sem = std / np.sqrt(count)
+        return Estimates(mean=mean, count=count, std=std, sem=sem)
+
+
+class EvaluationAllocator(ABC):
+    """Decides which candidate of a generation is evaluated next.
+
+    Hyperparameters are constructor arguments, validated there. :meth:`start` begins
+    a generation; :meth:`select` and :meth:`observe` alternate (or
+    :meth:`select_batch` and several observes); :meth:`estimates` reports.
+
+    Subclasses implement :meth:`_choose` (the rule: which candidate, given
+    ``self._stats``); they may override :meth:`_on_start` to set up per-generation
+    state and :meth:`_on_observe` to react to each return. The base class does the
+    checks and the bookkeeping, so every rule gets the same pending semantics.
+
+    Example::
+
+        alloc = IntervalEstimation(alpha=20)
+        alloc.start(len(candidates), budget=10_000)
+        for _ in range(10_000):
+            i = alloc.select(rng)
+            alloc.observe(i, run_episode(candidates[i]))
+        fitness = alloc.estimates().mean
+    """
+
+    name: ClassVar[str]  # registry short name
+    #: True for rules that evaluate every candidate once, in index order, first.
+    warms_up: ClassVar[bool] = False
+
+    def __init__(self) -> None:
+        # An empty generation stands for "not started": its budget of 0 sends select()
+        # and observe() to their error branches, so the hot path needs no extra test.
+        self._stats: RunningStats = _NOT_STARTED
+
+    # ----------------------------------------------------------------- contract
+    @property
+    def stats(self) -> RunningStats:
+        """The running statistics of the current generation (read-only for users)."""
+        if self._stats is _NOT_STARTED:
+            raise ValueError(self._not_started("stats"))
+        return self._stats
+
+    @property
+    def remaining(self) -> int:
+        """Episodes of the budget neither spent nor in flight."""
+        return self.stats.remaining
+
+    def start(self, n_candidates: int, budget: int, prior: Prior | None = None) -> None:
+        """Begin a generation of ``n_candidates`` with ``budget`` episodes.
+
+        Args:
+            n_candidates: population size K, at least 1.
+            budget: episodes this generation, at least 1 (at least K for rules that
+                evaluate every candidate once first).
+            prior: optional beliefs about the candidates; the paper's allocators
+                ignore it.
+        """
+        n = _positive_int(n_candidates, "n_candidates")
+        b = _positive_int(budget, "budget")
+        if self.warms_up and b < n:
+            raise ValueError(
+                f"{type(self).__name__} evaluates every candidate once first, so the "
+                f"budget must be at least n_candidates ({n}); got budget={b}"
+            )
+        if prior is not None:
+            if not isinstance(prior, Prior):
+                raise ValueError(f"prior must be a Prior or None; got {prior!r}")
+            if prior.mean.shape != (n,):
+                raise ValueError(f"prior has {prior.mean.shape[0]} candidates but n_candidates={n}")
+        self._stats = RunningStats(n, b)
+        self._on_start(prior)
+
+    def select(self, rng: np.random.Generator) -> int:
+        """The candidate to evaluate next; the pick is pending until observed.
+
+        Raises:
+            ValueError: before :meth:`start`.
+            RuntimeError: when the budget, counting pending picks, is spent.
+        """
+        s = self._stats
+        if s.spent + s.n_pending >= s.budget:
+            if s is _NOT_STARTED:
+                raise ValueError(self._not_started("select()"))
+            raise RuntimeError(
+                f"the generation's budget of {s.budget} episodes is spent ({s.spent} "
+                f"observed, {s.n_pending} pending); call start() for a new generation"
+            )
+        i = self._choose(rng)
+        s.pending[i] += 1
+        s.n_pending += 1
+        return i
+
+    def select_batch(self, k: int, rng: np.random.Generator) -> np.ndarray:
+        """``k`` picks at once, for ``k`` parallel workers; all are pending.
+
+        Equivalent to ``k`` calls of :meth:`select` with no observe in between, so
+        each pick sees the earlier ones as pending.
+
+        Returns:
+            (k,) int64 candidate indices, possibly with repeats.
+
+        Raises:
+            ValueError: if ``k`` is not a positive integer or before :meth:`start`.
+            RuntimeError: if fewer than ``k`` episodes remain (nothing is picked).
+        """
+        k = _positive_int(k, "k")
+        s = self.stats
+        if k > s.remaining:
+            raise RuntimeError(
+                f"select_batch({k}) asks for more episodes than remain in the budget "
+                f"({s.remaining} of {s.budget}); ask for at most {s.remaining}"
+            )
+        return np.fromiter((self.select(rng) for _ in range(k)), dtype=np.int64, count=k)
+
+    def observe(self, i: int, episode_return: float) -> None:
+        """Record the return of one episode of candidate ``i``.
+
+        Raises:
+            ValueError: before :meth:`start`; if ``i`` is not an index in
+                ``[0, n_candidates)`` with a pending pick; if the return is not a
+                finite number.
+        """
+        s = self._stats
+        try:
+            i = operator.index(i)
+            x = float(episode_return)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"observe(i, episode_return) needs an integer index and a real number; "
+                f"got i={i!r}, episode_return={episode_return!r}"
+            ) from None
+        if not 0 <= i < s.n_candidates:
+            if s is _NOT_STARTED:
+                raise ValueError(self._not_started("observe()"))
+            raise ValueError(
+                f"candidate index {i} is out of range; allowed: 0 .. {s.n_candidates - 1}"
+            )
+        if not math.isfinite(x):
+            raise ValueError(
+                f"the return of candidate {i} (episode {s.spent + 1} of this generation) "
+                f"is {x}; returns must be finite numbers"
+            )
+        p = s.pending.item(i)
+        if p == 0:
+            raise ValueError(
+                f"candidate {i} has no pending pick; every observe() must answer a pick "
+                f"from select() or select_batch()"
+            )
+        s.pending[i] = p - 1
+        s.n_pending -= 1
+        s.push(i, x)
+        self._on_observe(i, x)
+
+    def estimates(self) -> Estimates:
+        """Per-candidate means, counts, standard deviations and standard errors."""
+        return self.stats.estimates()
+
+    # ----------------------------------------------------------- for subclasses
+    @abstractmethod
+    def _choose(self, rng: np.random.Generator) -> int:
+        """The rule: which candidate next. Called only with budget left."""
+
+    def _on_start(self, prior: Prior | None) -> None:  # noqa: B027 (an optional hook)
+        """Set up per-generation state; ``self._stats`` is fresh."""
+
+    def _on_observe(self, i: int, x: float) -> None:  # noqa: B027 (an optional hook)
+        """React to return ``x`` of candidate ``i``, after the statistics took it."""
+
+    def _not_started(self, what: str) -> str:
+        return (
+            f"{type(self).__name__}.{what} before start(): call start(n_candidates, budget) first"
+        )
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}()"
+
+
+class WarmUpAllocator(EvaluationAllocator):
+    """A rule that evaluates every candidate once, in index order, before it applies
+    (Algorithms 2 and 3, lines 3-4: "if some p has e(p) = 0, return p", taking the
+    first such p).
+
+    Pending picks: the warm-up hands out candidates 0, 1, ..., K-1 once each, counting
+    pending picks as evaluated. If the warm-up is over but no return has arrived yet
+    (a batch larger than K at the start), picks continue round robin, as the rule has
+    nothing to go on; afterwards :meth:`_choose_after_warm_up` sees only candidates
+    with ``count >= 1``.
+    """
+
+    warms_up = True
+
+    def _on_start(self, prior: Prior | None) -> None:
+        self._cursor = 0
+
+    def _choose(self, rng: np.random.Generator) -> int:
+        c = self._cursor
+        s = self._stats
+        if c < s.n_candidates or s.spent == 0:
+            self._cursor = c + 1
+            return c % s.n_candidates
+        return self._choose_after_warm_up(rng)
+
+    @abstractmethod
+    def _choose_after_warm_up(self, rng: np.random.Generator) -> int:
+        """The rule once every candidate has a pick and some return is known."""
+
+
+_NOT_STARTED = RunningStats(0, 0)
+
+
+def _positive_int(value: object, what: str) -> int:
+    if isinstance(value, bool):
+        raise ValueError(f"{what} must be a positive integer, got {value!r}")
+    try:
+        v = operator.index(value)  # type: ignore[arg-type]
+    except TypeError:
+        raise ValueError(f"{what} must be a positive integer, got {value!r}") from None
+    if v < 1:
+        raise ValueError(f"{what} must be a positive integer, got {v}")
+    return v
+
+
+def real_parameter(value: object, what: str) -> float:
+    """``value`` as a float, or ValueError if it is not a real number (bools rejected)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{what} must be a real number, got {value!r}")
+    v = float(value)
+    if math.isnan(v):
+        raise ValueError(f"{what} must be a real number, got NaN")
+    return v

@@ -1,0 +1,56 @@
+"""Epsilon-greedy allocation (Whiteson and Stone, GECCO 2006, Section 3.1, Algorithm 1).
+
+Before each episode: with probability epsilon a candidate drawn uniformly at random
+from the population; otherwise the candidate with the best mean return so far in this
+generation. The paper uses epsilon = 0.25 in both of its domains.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from evalloc.allocators.base import EvaluationAllocator, Prior, real_parameter
+
+
+class EpsilonGreedy(EvaluationAllocator):
+    """Algorithm 1: explore with probability ``epsilon``, else exploit the best mean.
+
+    Exploitation takes the argmax of the mean over candidates with at least one
+    episode; ties go to the lowest index. While no candidate has a return yet, every
+    pick is random.
+
+    Pending picks: none of this enters the rule; a batch is ``k`` independent draws
+    (so greedy picks in one batch all go to the current best).
+
+    Args:
+        epsilon: probability of a random pick, in [0, 1]. 0 is greedy, 1 uniformly
+            random. Default 0.25 (the paper's setting).
+    """
+
+    name = "egreedy"
+
+    def __init__(self, epsilon: float = 0.25) -> None:
+        super().__init__()
+        eps = real_parameter(epsilon, "epsilon")
+        if not 0.0 <= eps <= 1.0:
+            raise ValueError(f"epsilon is a probability and must be in [0, 1]; got {eps}")
+        self.epsilon = eps
+
+    def _on_start(self, prior: Prior | None) -> None:
+        self._n = self._stats.n_candidates
+        # The mean where a return is known, -inf elsewhere: argmax over it is the
+        # exploitation step, with unevaluated candidates never chosen.
+        self._score = np.full(self._n, -np.inf)
+
+    def _on_observe(self, i: int, x: float) -> None:
+        self._score[i] = self._stats.mean[i]
+
+    def _choose(self, rng: np.random.Generator) -> int:
+        if rng.random() < self.epsilon or self._stats.n_observed == 0:  # Algorithm 1, line 3
+            # floor(u K) rather than rng.integers(K): the same uniform pick at a third
+            # of the cost; min() guards against u K rounding up to K.
+            return min(int(rng.random() * self._n), self._n - 1)
+        return int(self._score.argmax())  # Algorithm 1, line 4: argmax_p f(p)
+
+    def __repr__(self) -> str:
+        return f"EpsilonGreedy(epsilon={self.epsilon})"

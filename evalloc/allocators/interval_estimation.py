@@ -1,0 +1,133 @@
+"""Interval-estimation allocation (Whiteson and Stone, GECCO 2006, Section 3.3,
+Algorithm 3; Kaelbling 1993).
+
+Every candidate is evaluated once first; then each episode goes to the candidate with
+the highest upper bound of a (100 - alpha)% confidence interval on its mean,
+``f(p) + z * sigma(p) / sqrt(e(p))`` with ``z = Phi^-1(0.5 + (100 - alpha) / 200)``
+(Phi the standard normal CDF; the paper's z((100 - alpha) / 200) bounds an area of
+(100 - alpha) / 200 on [0, z]). alpha = 20, the paper's setting, gives z = 1.2816.
+
+The paper does not say what sigma(p) is after a single episode. Here it is, by default,
+the pooled within-candidate standard deviation of the generation (see
+:class:`IntervalEstimation`), so that every candidate starts with a wide interval and
+the early exploration happens as the paper describes.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from scipy.stats import norm
+
+from evalloc.allocators.base import Prior, RunningStats, WarmUpAllocator, real_parameter
+
+STD_ESTIMATES = ("pooled", "own")
+
+
+class IntervalEstimation(WarmUpAllocator):
+    """Algorithm 3: one episode each in index order, then the highest upper bound.
+
+    The standard deviation sigma in the bound, by ``std_estimate``:
+
+    - ``"pooled"`` (default): for every candidate, the pooled within-candidate sample
+      standard deviation of the generation, ``sqrt(sum_p m2(p) / sum_p (e(p) - 1))``
+      over candidates with ``e(p) >= 2``. Before any candidate has two episodes, the
+      sample standard deviation (ddof=1) of the first-episode returns across
+      candidates, the spread the generation has shown so far.
+    - ``"own"``: each candidate's own sample standard deviation (ddof=1) once it has
+      two episodes; the pooled value above while it has one.
+
+    With fewer than two returns in the whole generation there is no spread to go on
+    and sigma is 0. Ties in the bound go to the lowest index.
+
+    Pending picks: counted as episodes in ``e(p)`` (the bound narrows as if they had
+    been observed, with the mean unchanged), so a batch spreads over the candidates
+    with the highest bounds instead of repeating one.
+
+    Args:
+        alpha: the interval is a (100 - alpha)% confidence interval; in (0, 100).
+            Smaller is more exploratory. Default 20 (the paper's), z = 1.2816.
+        std_estimate: ``"pooled"`` or ``"own"``, as above.
+    """
+
+    name = "ie"
+
+    def __init__(self, alpha: float = 20.0, std_estimate: str = "pooled") -> None:
+        super().__init__()
+        a = real_parameter(alpha, "alpha")
+        if not 0.0 < a < 100.0:
+            raise ValueError(
+                f"alpha sets a (100 - alpha)% confidence interval and must be in (0, 100); got {a}"
+            )
+        if std_estimate not in STD_ESTIMATES:
+            raise ValueError(f"std_estimate must be one of {STD_ESTIMATES}; got {std_estimate!r}")
+        self.alpha = a
+        self.std_estimate = std_estimate
+        self.z = float(norm.ppf(0.5 + (100.0 - a) / 200.0))  # z((100 - alpha) / 200)
+
+    def _on_start(self, prior: Prior | None) -> None:
+        super()._on_start(prior)
+        self._own = self.std_estimate == "own"
+
+    def _choose_after_warm_up(self, rng: np.random.Generator) -> int:
+        s = self._stats
+        sigma = _shared_std(s)
+        return int(_highest_bound(s.mean, s.count, s.pending, s.m2, self.z, sigma, self._own))
+
+    def upper_bounds(self) -> np.ndarray:
+        """The index of Algorithm 3, line 6, in plain numpy: the readable reference.
+
+        Returns:
+            (K,) float64 ``mean + z * sigma / sqrt(count + pending)`` for candidates
+            with a return, -inf for the others.
+        """
+        s = self.stats
+        seen = s.count > 0
+        sigma = np.full(s.n_candidates, _shared_std(s))
+        if self._own:
+            two = s.count > 1
+            sigma[two] = np.sqrt(s.m2[two] / (s.count[two] - 1))
+        n = np.maximum(s.count + s.pending, 1)
+        bound = s.mean + self.z * sigma / np.sqrt(n)  # Algorithm 3, line 6
+        return np.where(seen, bound, -np.inf)
+
+    def __repr__(self) -> str:
+        return f"IntervalEstimation(alpha={self.alpha}, std_estimate={self.std_estimate!r})"
+
+
+def _shared_std(s: RunningStats) -> float:
+    """The pooled sigma with its fallbacks (see :class:`IntervalEstimation`)."""
+    pooled = s.pooled_std()
+    if not math.isnan(pooled):
+        return pooled
+    # No candidate has two episodes, so each mean is that candidate's first return.
+    if s.n_observed < 2:
+        return 0.0
+    return float(np.std(s.mean[s.count > 0], ddof=1))
+
+
+@numba.njit(cache=True)
+def _highest_bound(
+    mean: np.ndarray,
+    count: np.ndarray,
+    pending: np.ndarray,
+    m2: np.ndarray,
+    z: float,
+    shared_std: float,
+    own: bool,
+) -> int:
+    """argmax over ``count > 0`` of ``mean + z sigma / sqrt(count + pending)``."""
+    best = -1
+    best_bound = -np.inf
+    for i in range(mean.shape[0]):
+        c = count[i]
+        if c == 0:
+            continue
+        sigma = math.sqrt(m2[i] / (c - 1)) if own and c > 1 else shared_std
+        bound = mean[i] + z * sigma / math.sqrt(c + pending[i])  # Algorithm 3, line 6
+        if bound > best_bound:
+            best = i
+            best_bound = bound
+    return best
