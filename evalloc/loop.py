@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from evalloc.allocators.base import EvaluationAllocator
+from evalloc.allocators.base import Estimates, EvaluationAllocator, Prior
 from evalloc.searchers.base import Searcher
 
 CHAMPION_EPISODES = 1000  # the paper's off-line evaluation (section 5)
@@ -86,6 +86,7 @@ def run_online(
     seed: int,
     champion_episodes: int = CHAMPION_EPISODES,
     callback: Callable[[GenerationSummary], None] | None = None,
+    prior: Callable[[Searcher, Estimates | None], Prior | None] | None = None,
 ) -> RunRecord:
     """Run on-line policy search and record every episode.
 
@@ -101,6 +102,9 @@ def run_online(
             searcher carries its own generator).
         champion_episodes: further episodes for the final champion (0 skips it).
         callback: called with each generation's summary as it ends.
+        prior: builds each generation's prior for ``allocator.start`` from the searcher
+            (after ``ask``) and the previous generation's estimates (``None`` in the
+            first generation); see ``evalloc.priors``. Without it, no prior.
 
     Returns:
         The run record.
@@ -126,12 +130,14 @@ def run_online(
     summaries: list[GenerationSummary] = []
     began = time.perf_counter()
     best_policy: Any = None
+    previous: Estimates | None = None
 
     for g in range(generations):
         candidates = searcher.ask()
         policies = [searcher.policy(c) for c in candidates]
         _check_policies(policies, domain)
-        allocator.start(len(candidates), e)
+        generation_prior = prior(searcher, previous) if prior is not None else None
+        allocator.start(len(candidates), e, prior=generation_prior)
         starts = domain.draw_starts(episode_rng, e)
         episode, select, observe = domain.episode, allocator.select, allocator.observe
         offset = g * e
@@ -151,6 +157,7 @@ def run_online(
         best = int(np.flatnonzero(evaluated)[np.argmax(estimates.mean[evaluated])])
         best_policy = policies[best]
         searcher.tell(estimates)
+        previous = estimates
         summary = GenerationSummary(
             generation=g,
             mean_return=float(returns[offset : offset + e].mean()),
