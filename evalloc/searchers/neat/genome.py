@@ -21,6 +21,7 @@ bits is a feed-forward network: the paper's NEAT has no recurrent links (Appendi
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -47,6 +48,59 @@ class Genome:
     node_id: np.ndarray  # (n_nodes,), int64: non-input node ids, outputs first, ascending
     bias: np.ndarray  # (n_nodes,), float64: bias of each node in node_id
     _network: Network | None = field(default=None, repr=False)
+
+    @classmethod
+    def from_genes(
+        cls,
+        n_inputs: int,
+        n_outputs: int,
+        genes: Iterable[tuple[int, int, int, float, bool]],
+        bias: dict[int, float] | None = None,
+    ) -> Genome:
+        """A genome written out by hand (for tests, examples, seeding a population).
+
+        Args:
+            n_inputs, n_outputs: ids ``0 .. n_inputs - 1`` are inputs, the next
+                ``n_outputs`` outputs; any other id a gene names is a hidden node.
+            genes: ``(innovation, source, target, weight, enabled)`` per connection
+                gene, in any order.
+            bias: bias per non-input node id (default 0).
+
+        Raises:
+            ValueError: for no genes, repeated innovation numbers or node pairs, a gene into an
+                input or out of an output, or genes (enabled or not) forming a cycle.
+        """
+        rows = sorted(genes)
+        if not rows:
+            raise ValueError("a genome needs at least one connection gene")
+        innovations = [r[0] for r in rows]
+        pairs = [(r[1], r[2]) for r in rows]
+        if len(set(innovations)) != len(rows) or len(set(pairs)) != len(rows):
+            raise ValueError("each innovation number and each (source, target) pair may occur once")
+        first_output, first_hidden = n_inputs, n_inputs + n_outputs
+        if any(t < n_inputs or first_output <= s < first_hidden for s, t in pairs):
+            raise ValueError("genes may not enter an input node or leave an output node")
+        Network.from_edges(
+            n_inputs, range(first_output, first_hidden), [(s, t, 0.0) for s, t in pairs]
+        )
+        nodes = sorted(
+            {
+                *range(first_output, first_hidden),
+                *(i for p in pairs for i in p if i >= first_hidden),
+            }
+        )
+        bias = bias or {}
+        return cls(
+            n_inputs,
+            n_outputs,
+            np.array(innovations, dtype=np.int64).reshape(-1),
+            np.array([s for s, _ in pairs], dtype=np.int64).reshape(-1),
+            np.array([t for _, t in pairs], dtype=np.int64).reshape(-1),
+            np.array([r[3] for r in rows], dtype=np.float64).reshape(-1),
+            np.array([r[4] for r in rows], dtype=bool).reshape(-1),
+            np.array(nodes, dtype=np.int64),
+            np.array([bias.get(i, 0.0) for i in nodes], dtype=np.float64),
+        )
 
     @property
     def n_genes(self) -> int:
