@@ -29,6 +29,7 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import ClassVar
 
+import numba
 import numpy as np
 
 
@@ -85,6 +86,9 @@ class RunningStats:
         n_pending: picks in flight, ``pending.sum()``.
         n_observed: candidates with ``count >= 1``.
         m2_total: ``m2.sum()``, kept incrementally for the pooled standard deviation.
+
+    The hot path (:meth:`answer_pick`) is one compiled call: numba-compiled code does
+    the O(1) update about twice as fast as numpy scalar indexing from Python.
     """
 
     def __init__(self, n_candidates: int, budget: int) -> None:
@@ -97,9 +101,14 @@ class RunningStats:
         self.spent = 0
         self.n_pending = 0
         self.n_observed = 0
-        # A sum of non-negative Welford increments, so keeping it incrementally loses
-        # nothing to cancellation.
-        self.m2_total = 0.0
+        # m2.sum(), kept incrementally: a sum of non-negative Welford increments, so
+        # nothing is lost to cancellation. One cell of an array so kernels update it.
+        self._m2_total = np.zeros(1)
+
+    @property
+    def m2_total(self) -> float:
+        """``m2.sum()``, kept incrementally for the pooled standard deviation."""
+        return self._m2_total.item(0)
 
     @property
     def remaining(self) -> int:
@@ -107,7 +116,11 @@ class RunningStats:
         return self.budget - self.spent - self.n_pending
 
     def push(self, i: int, x: float) -> None:
-        """Add one return ``x`` of candidate ``i`` (no checks: the caller validated)."""
+        """Add one return ``x`` of candidate ``i`` (no checks: the caller validated).
+
+        The readable reference for :meth:`answer_pick`, which does the same update in
+        compiled code and also clears a pending pick.
+        """
         c = self.count.item(i) + 1
         self.count[i] = c
         old = self.mean.item(i)
@@ -116,10 +129,25 @@ class RunningStats:
         self.mean[i] = new
         increment = delta * (x - new)  # Welford: m2 += (x - old mean) (x - new mean)
         self.m2[i] = self.m2.item(i) + increment
-        self.m2_total += increment
+        self._m2_total[0] += increment
         self.spent += 1
         if c == 1:
             self.n_observed += 1
+
+    def answer_pick(self, i: int, x: float) -> bool:
+        """Clear one pending pick of candidate ``i`` and add its return ``x``.
+
+        Returns:
+            False, changing nothing, if ``i`` has no pending pick.
+        """
+        c = _answer_pick(self.count, self.mean, self.m2, self.pending, self._m2_total, i, x)
+        if c == 0:
+            return False
+        self.spent += 1
+        self.n_pending -= 1
+        if c == 1:
+            self.n_observed += 1
+        return True
 
     def pooled_std(self) -> float:
         """Pooled within-candidate sample standard deviation of the generation.
@@ -279,15 +307,11 @@ class EvaluationAllocator(ABC):
                 f"the return of candidate {i} (episode {s.spent + 1} of this generation) "
                 f"is {x}; returns must be finite numbers"
             )
-        p = s.pending.item(i)
-        if p == 0:
+        if not s.answer_pick(i, x):
             raise ValueError(
                 f"candidate {i} has no pending pick; every observe() must answer a pick "
                 f"from select() or select_batch()"
             )
-        s.pending[i] = p - 1
-        s.n_pending -= 1
-        s.push(i, x)
         self._on_observe(i, x)
 
     def estimates(self) -> Estimates:
@@ -345,6 +369,31 @@ class WarmUpAllocator(EvaluationAllocator):
 
 
 _NOT_STARTED = RunningStats(0, 0)
+
+
+@numba.njit(cache=True)
+def _answer_pick(
+    count: np.ndarray,
+    mean: np.ndarray,
+    m2: np.ndarray,
+    pending: np.ndarray,
+    m2_total: np.ndarray,
+    i: int,
+    x: float,
+) -> int:
+    """:meth:`RunningStats.answer_pick` in compiled code; returns i's new count, or 0
+    (and changes nothing) when i has no pending pick."""
+    if pending[i] == 0:
+        return 0
+    pending[i] -= 1
+    c = count[i] + 1
+    count[i] = c
+    delta = x - mean[i]
+    mean[i] += delta / c
+    increment = delta * (x - mean[i])  # Welford
+    m2[i] += increment
+    m2_total[0] += increment
+    return c
 
 
 def _positive_int(value: object, what: str) -> int:

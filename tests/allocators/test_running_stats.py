@@ -79,3 +79,28 @@ def test_prior_checks_shapes_and_values():
         Prior(mean=np.zeros(3), std=np.ones(2))
     with pytest.raises(ValueError, match="non-negative"):
         Prior(mean=np.zeros(2), std=np.array([1.0, -1.0]))
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    pairs=st.lists(st.tuples(st.integers(0, 3), st.floats(-1e4, 1e4, allow_nan=False)), max_size=40)
+)
+def test_compiled_answer_pick_equals_the_reference_push(pairs):
+    reference, compiled = RunningStats(4, budget=100), RunningStats(4, budget=100)
+    for i, _ in pairs:
+        compiled.pending[i] += 1
+        compiled.n_pending += 1
+    for i, x in pairs:
+        reference.push(i, x)
+        assert compiled.answer_pick(i, x)
+    for name in ("count", "mean", "m2"):
+        np.testing.assert_array_equal(getattr(compiled, name), getattr(reference, name))
+    assert compiled.m2_total == reference.m2_total
+    assert (compiled.spent, compiled.n_observed) == (reference.spent, reference.n_observed)
+    assert compiled.n_pending == 0 and not compiled.pending.any()
+
+
+def test_answer_pick_without_a_pending_pick_changes_nothing():
+    stats = RunningStats(2, budget=10)
+    assert not stats.answer_pick(0, 1.0)
+    assert stats.spent == 0 and stats.count[0] == 0 and stats.mean[0] == 0.0
