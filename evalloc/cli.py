@@ -1,0 +1,581 @@
+"""The ``evalloc`` command: run one configuration, a grid, the report, or the paper.
+
+::
+
+    evalloc run --domain mountain-car --searcher neat --allocator softmax --out runs/one
+    evalloc grid --domain scheduling --allocator uniform ie --seeds 5 --out results/mine
+    evalloc grid --spec grid.json --out results/mine --backend processes
+    evalloc report results/mine
+    evalloc reproduce             # the paper's experiment, reduced: a few minutes
+    evalloc reproduce --full      # the paper's protocol (about an hour on 2 cores for NEAT)
+
+Invalid arguments (an unknown name, a negative count, an output path that is a file)
+end with status 2 and a one-line message, never a traceback. Interrupted grids keep
+their finished runs: the same command again resumes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+import time
+import traceback
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+EXIT_USAGE = 2
+EXIT_FAILED = 1
+EXIT_INTERRUPTED = 130
+
+PAPER_SIZES = {
+    "population": 100,
+    "generations": 100,
+    "episodes_per_generation": 10_000,
+    "champion_episodes": 1000,
+}
+
+
+class UsageError(ValueError):
+    """An invalid command line the parser could not catch itself."""
+
+
+# ---------------------------------------------------------------------- argument types
+
+
+def _count(low: int) -> Callable[[str], int]:
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
+        return value
+
+    parse.__name__ = f"integer >= {low}"
+    return parse
+
+
+positive = _count(1)
+non_negative = _count(0)
+
+
+def parse_value(text: str) -> Any:
+    """A parameter value from the command line: int, float, bool, none, or the text."""
+    if re.fullmatch(r"[+-]?\d+", text):
+        return int(text)
+    try:
+        return float(text)
+    except ValueError:
+        pass
+    lowered = text.lower()
+    if lowered in ("true", "false"):
+        return lowered == "true"
+    if lowered in ("none", "null"):
+        return None
+    return text
+
+
+def parse_assignment(text: str) -> tuple[str | None, str, Any]:
+    """``[component.]key=value`` -> ``(component or None, key, value)``."""
+    if "=" not in text:
+        raise UsageError(f"parameters are key=value (or component.key=value), got {text!r}")
+    key, value = text.split("=", 1)
+    component, _, key = key.rpartition(".")
+    if not key:
+        raise UsageError(f"a parameter needs a name before '=', got {text!r}")
+    return (component or None), key, parse_value(value)
+
+
+# ---------------------------------------------------------------------------- parser
+
+
+def _add_sizes(parser: argparse.ArgumentParser, defaults: Mapping[str, int | None]) -> None:
+    def note(key: str) -> str:
+        value = defaults.get(key)
+        return f" (default {value:,})" if value is not None else " (default: the preset's)"
+
+    parser.add_argument(
+        "--population",
+        type=positive,
+        default=defaults.get("population"),
+        help="candidates per generation" + note("population"),
+    )
+    parser.add_argument(
+        "--generations",
+        type=positive,
+        default=defaults.get("generations"),
+        help="generations per run" + note("generations"),
+    )
+    parser.add_argument(
+        "--episodes-per-generation",
+        type=positive,
+        default=defaults.get("episodes_per_generation"),
+        help="episodes (the evaluation budget) per generation" + note("episodes_per_generation"),
+    )
+    parser.add_argument(
+        "--champion-episodes",
+        type=non_negative,
+        default=defaults.get("champion_episodes"),
+        help="further episodes scoring the final champion, 0 to skip" + note("champion_episodes"),
+    )
+
+
+def _add_execution(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--backend",
+        choices=("serial", "processes", "ray"),
+        default="processes",
+        help="where runs execute: in this process, in local worker processes (default), "
+        "or on Ray (a local instance, or the cluster given by --ray-address); every "
+        "backend gives the same numbers",
+    )
+    parser.add_argument(
+        "--workers",
+        type=positive,
+        default=None,
+        help="worker processes or local Ray CPUs (default: all cores)",
+    )
+    parser.add_argument(
+        "--ray-address",
+        default=None,
+        help="address of a running Ray cluster (e.g. 'auto' or 'ray://host:10001'); "
+        "with --backend ray and no address a local instance is started",
+    )
+    parser.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="no progress bars (by default: runs and generations, with time left, on stderr)",
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``evalloc`` argument parser."""
+    from evalloc import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="evalloc",
+        description="On-line evaluation allocation for noisy policy search "
+        "(Whiteson and Stone, GECCO 2006): run experiments, grids and the paper's report.",
+        epilog="Run 'evalloc COMMAND --help' for the options of each command.",
+    )
+    parser.add_argument("--version", action="version", version=f"evalloc {__version__}")
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    run = commands.add_parser(
+        "run",
+        help="run one configuration and write its results folder",
+        description="Run one on-line configuration (one searcher, one allocator, one "
+        "domain, one seed) and write DIR/summary.json (online_mean_return, "
+        "champion_mean_return, episodes, wall_seconds) beside the episode records "
+        "(returns.npy, choices.npy, champion_returns.npy, generations.csv). Allocator "
+        "parameters default to the paper's setting for the domain (epsilon 0.25; tau "
+        "50 in mountain car, 500 in scheduling; alpha 20).",
+    )
+    run.add_argument("--domain", required=True, help="mountain-car or scheduling")
+    run.add_argument("--searcher", default="neat", help="neat (default), cma or es")
+    run.add_argument(
+        "--allocator",
+        required=True,
+        help="uniform, egreedy, softmax, ie, or another registered name",
+    )
+    run.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="an allocator parameter, e.g. --param tau=50 (repeatable)",
+    )
+    run.add_argument(
+        "--searcher-param",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a searcher parameter (repeatable)",
+    )
+    run.add_argument("--seed", type=non_negative, default=0, help="the run's seed (default 0)")
+    _add_sizes(run, PAPER_SIZES)
+    run.add_argument("--out", required=True, type=Path, metavar="DIR", help="the run's folder")
+    run.add_argument(
+        "--force",
+        action="store_true",
+        help="replace DIR when it holds a finished run of another configuration",
+    )
+    run.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    grid = commands.add_parser(
+        "grid",
+        help="run a grid of configurations (resumable)",
+        description="Run every combination of domains x searchers x allocators x seeds, "
+        "one folder per run under --out. Runs already finished there are kept; an "
+        "interrupted grid resumes where it stopped. Give the grid as flags or as a JSON "
+        "file (--spec; see evalloc.experiments.grid). Allocators without --param get the "
+        "paper's setting for each domain.",
+    )
+    grid.add_argument(
+        "--spec", type=Path, default=None, help="a JSON grid file (instead of the flags below)"
+    )
+    grid.add_argument("--domain", nargs="+", default=None, help="domains (default: both)")
+    grid.add_argument("--searcher", nargs="+", default=None, help="searchers (default: neat)")
+    grid.add_argument(
+        "--allocator",
+        nargs="+",
+        default=None,
+        help="allocators (default: uniform egreedy softmax ie)",
+    )
+    grid.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="ALLOCATOR.KEY=VALUE",
+        help="an allocator parameter for every domain, e.g. --param softmax.tau=100 (repeatable)",
+    )
+    grid.add_argument(
+        "--searcher-param",
+        action="append",
+        default=[],
+        metavar="SEARCHER.KEY=VALUE",
+        help="a searcher parameter for every domain (repeatable)",
+    )
+    grid.add_argument(
+        "--seeds", type=positive, default=None, help="runs per method: seeds 0..N-1 (default 25)"
+    )
+    _add_sizes(grid, {})
+    grid.add_argument("--out", required=True, type=Path, metavar="DIR", help="the results folder")
+    grid.add_argument(
+        "--report", action="store_true", help="write the report (DIR/report) when done"
+    )
+    _add_execution(grid)
+
+    report = commands.add_parser(
+        "report",
+        help="figures, tables and t-tests from a results folder",
+        description="Draw the paper's Figures 4 and 5 per domain (PNG), tabulate on-line "
+        "reward and champion scores with 95%% confidence intervals beside the paper's "
+        "numbers, run pairwise Student's t-tests, and state which of the paper's claims "
+        "held, into a Markdown report.",
+    )
+    report.add_argument("results", type=Path, help="a results folder")
+    report.add_argument(
+        "--out", type=Path, default=None, help="the report folder (default RESULTS/report)"
+    )
+
+    reproduce = commands.add_parser(
+        "reproduce",
+        help="run the paper's experiment and write its report",
+        description="Run the paper's experiment (NEAT with the uniform, epsilon-greedy, "
+        "softmax and interval-estimation allocators in both domains) and write the "
+        "report. Without arguments: a reduced protocol that finishes in a few minutes "
+        "on two cores and still shows the paper's effect; --full: the paper's protocol "
+        "(100 generations x 10,000 episodes x 25 runs x 4 allocators x 2 domains). The "
+        "size flags below override either preset. Resumable: run it again after an "
+        "interruption.",
+    )
+    reproduce.add_argument("--full", action="store_true", help="the paper's full protocol")
+    reproduce.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="the results folder (default results/reproduce, or results/paper with --full)",
+    )
+    reproduce.add_argument(
+        "--searcher",
+        nargs="+",
+        default=["neat"],
+        help="searchers to run the protocol with (default: neat, as the paper)",
+    )
+    reproduce.add_argument(
+        "--runs", type=positive, default=None, help="runs per method (the preset's by default)"
+    )
+    _add_sizes(reproduce, {})
+    _add_execution(reproduce)
+    return parser
+
+
+# ---------------------------------------------------------------------------- commands
+
+
+def _out_folder(path: Path) -> Path:
+    if path.exists() and not path.is_dir():
+        raise UsageError(f"{path} is a file; --out needs a folder")
+    return path
+
+
+def _progress(args: argparse.Namespace) -> Any:
+    from evalloc.experiments.progress import make_progress
+
+    return make_progress(enabled=not args.no_progress)
+
+
+def _backend(args: argparse.Namespace) -> Any:
+    from evalloc.experiments.backends import make_backend
+
+    if args.ray_address and args.backend != "ray":
+        raise UsageError("--ray-address needs --backend ray")
+    return make_backend(args.backend, workers=args.workers, ray_address=args.ray_address)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from evalloc.experiments.backends import SerialBackend
+    from evalloc.experiments.config import RunConfig, freeze_params
+    from evalloc.experiments.execute import validate_configs
+    from evalloc.experiments.grid import paper_params
+    from evalloc.experiments.storage import CONFIG, CorruptRunError, verify_run, write_run
+
+    allocator_params = paper_params(args.allocator, args.domain)
+    for component, key, value in map(parse_assignment, args.param):
+        if component not in (None, args.allocator):
+            raise UsageError(f"--param {component}.{key}: this run's allocator is {args.allocator}")
+        allocator_params[key] = value
+    searcher_params = paper_params(args.searcher, args.domain)
+    for component, key, value in map(parse_assignment, args.searcher_param):
+        if component not in (None, args.searcher):
+            raise UsageError(
+                f"--searcher-param {component}.{key}: this run's searcher is {args.searcher}"
+            )
+        searcher_params[key] = value
+    config = RunConfig(
+        domain=args.domain,
+        searcher=args.searcher,
+        allocator=args.allocator,
+        seed=args.seed,
+        population=args.population,
+        generations=args.generations,
+        episodes_per_generation=args.episodes_per_generation,
+        champion_episodes=args.champion_episodes,
+        searcher_params=freeze_params(searcher_params, args.searcher),
+        allocator_params=freeze_params(allocator_params, args.allocator),
+    )
+    validate_configs([config])
+    out = _out_folder(args.out)
+    if out.is_dir() and any(out.iterdir()):
+        if not (out / CONFIG).exists():
+            raise UsageError(f"{out} is not empty and holds no evalloc run; choose another --out")
+        try:
+            stored = verify_run(out, expected=config)
+        except CorruptRunError:
+            stored = None
+            try:
+                other = verify_run(out)
+            except CorruptRunError:
+                other = None  # unfinished or corrupt: redo it
+            if other is not None and not args.force:
+                raise UsageError(
+                    f"{out} holds a finished run of another configuration; "
+                    "use --force to replace it"
+                ) from None
+        if stored is not None:
+            print(f"evalloc: {out} already holds this finished run", file=sys.stderr)
+            print(json.dumps(_headline(stored.summary), indent=2))
+            return 0
+    progress = _progress(args)
+    progress.start(1, 0)
+    try:
+        (result,) = list(SerialBackend().execute([config], progress))
+        stored = write_run(result, out)
+        progress.run_finished(config.folder_name, result.wall_seconds)
+    finally:
+        progress.close()
+    print(json.dumps(_headline(stored.summary), indent=2))
+    return 0
+
+
+def _headline(summary: dict[str, Any]) -> dict[str, Any]:
+    keys = ("online_mean_return", "champion_mean_return", "episodes", "wall_seconds")
+    return {k: summary[k] for k in keys}
+
+
+def _grid_from_args(args: argparse.Namespace) -> Any:
+    from evalloc.experiments.config import freeze_params
+    from evalloc.experiments.grid import PAPER_ALLOCATORS, PAPER_DOMAINS, Component, Grid
+
+    sizes = {
+        "population": args.population,
+        "generations": args.generations,
+        "episodes_per_generation": args.episodes_per_generation,
+        "champion_episodes": args.champion_episodes,
+    }
+    given = {k: v for k, v in sizes.items() if v is not None}
+    if args.spec is not None:
+        if (
+            args.domain
+            or args.searcher
+            or args.allocator
+            or args.param
+            or args.searcher_param
+            or args.seeds
+        ):
+            raise UsageError("--spec describes the whole grid; give sizes only (or drop --spec)")
+        try:
+            data = json.loads(Path(args.spec).read_text())
+        except OSError as err:
+            raise UsageError(f"cannot read --spec {args.spec}: {err.strerror}") from None
+        except json.JSONDecodeError as err:
+            raise UsageError(f"--spec {args.spec} is not valid JSON: {err}") from None
+        if isinstance(data, dict):
+            data = {**data, **given}
+        return Grid.from_dict(data)
+    domains = tuple(args.domain or PAPER_DOMAINS)
+    searchers = list(args.searcher or ["neat"])
+    allocators = list(args.allocator or PAPER_ALLOCATORS)
+
+    def components(names: list[str], assignments: list[str], flag: str) -> tuple[Component, ...]:
+        overrides: dict[str, dict[str, Any]] = {n: {} for n in names}
+        for component, key, value in map(parse_assignment, assignments):
+            if component is None:
+                if len(names) != 1:
+                    raise UsageError(f"{flag} {key}=...: say which one, e.g. {names[0]}.{key}=...")
+                component = names[0]
+            if component not in overrides:
+                raise UsageError(
+                    f"{flag} {component}.{key}: {component} is not in this grid "
+                    f"({', '.join(names)})"
+                )
+            overrides[component][key] = value
+        return tuple(
+            Component(
+                n,
+                domain_params=tuple((d, freeze_params(overrides[n], n)) for d in domains),
+            )
+            for n in names
+        )
+
+    return Grid(
+        domains=domains,
+        searchers=components(searchers, args.searcher_param, "--searcher-param"),
+        allocators=components(allocators, args.param, "--param"),
+        seeds=tuple(range(args.seeds or 25)),
+        **{k: given.get(k, v) for k, v in PAPER_SIZES.items()},
+    )
+
+
+def _run_grid(grid: Any, out: Path, args: argparse.Namespace) -> Any:
+    from evalloc.experiments.runner import run_grid
+
+    out = _out_folder(out)
+    backend = _backend(args)
+    configs = grid.configs()
+    print(
+        f"evalloc: {len(configs)} runs ({grid.episodes:,} on-line episodes) into {out}, "
+        f"backend {backend.name} with {backend.workers} worker(s)",
+        file=sys.stderr,
+    )
+    outcome = run_grid(configs, out, backend=backend, progress=_progress(args))
+    print(
+        f"evalloc: grid done in {_seconds(outcome.wall_seconds)} "
+        f"({outcome.executed} runs executed, {outcome.reused} already finished)",
+        file=sys.stderr,
+    )
+    return outcome
+
+
+def _seconds(seconds: float) -> str:
+    from evalloc.experiments.progress import format_seconds
+
+    return f"{format_seconds(seconds)} ({seconds:.1f} s)"
+
+
+def _print_table(runs: Sequence[Any]) -> None:
+    from evalloc.experiments.aggregate import collect
+    from evalloc.experiments.report import summary_table
+
+    print(summary_table(collect(runs, curves=False)), end="")
+
+
+def cmd_grid(args: argparse.Namespace) -> int:
+    grid = _grid_from_args(args)
+    outcome = _run_grid(grid, args.out, args)
+    _print_table(outcome.runs)
+    if args.report:
+        _report(args.out, None)
+    return 0
+
+
+def _report(results: Path, out: Path | None) -> Any:
+    from evalloc.experiments.report import write_report
+
+    began = time.perf_counter()
+    report = write_report(results, out)
+    for folder, reason in report.rejected:
+        print(f"evalloc: left out {folder}: {reason}", file=sys.stderr)
+    print(f"report: {report.path}  ({time.perf_counter() - began:.1f} s)")
+    for figure in report.figures:
+        print(f"figure: {figure}")
+    return report
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from evalloc.experiments.report import summary_table
+
+    report = _report(args.results, args.out)
+    print(summary_table(report.methods), end="")
+    _print_claims(report.claims)
+    return 0
+
+
+def _print_claims(claims: Sequence[Any]) -> None:
+    for c in claims:
+        print(f"[{c.status}] {c.domain}/{c.searcher}: {c.text}")
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from evalloc.experiments.grid import REDUCED, paper_protocol
+    from evalloc.experiments.report import summary_table
+
+    began = time.perf_counter()
+    preset: dict[str, int] = dict(PAPER_SIZES, runs=25) if args.full else dict(REDUCED)
+    sizes = {
+        "runs": args.runs,
+        "population": args.population,
+        "generations": args.generations,
+        "episodes_per_generation": args.episodes_per_generation,
+        "champion_episodes": args.champion_episodes,
+    }
+    preset.update({k: v for k, v in sizes.items() if v is not None})
+    grid = paper_protocol(searchers=args.searcher, **preset)
+    out = args.out or Path("results/paper" if args.full else "results/reproduce")
+    _run_grid(grid, out, args)
+    report = _report(out, None)
+    print(summary_table(report.methods), end="")
+    _print_claims(report.claims)
+    print(f"evalloc reproduce: {_seconds(time.perf_counter() - began)} in total")
+    return 0
+
+
+COMMANDS = {"run": cmd_run, "grid": cmd_grid, "report": cmd_report, "reproduce": cmd_reproduce}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``evalloc`` console script.
+
+    Returns:
+        The exit status: 0 on success, 2 for invalid arguments, 1 when a run failed,
+        130 when interrupted.
+    """
+    parser = build_parser()
+    args = parser.parse_args(argv)  # argparse's own errors exit 2 with the usage
+    from evalloc.experiments.backends import RunFailedError
+
+    try:
+        return COMMANDS[args.command](args)
+    except RunFailedError as err:
+        print(f"evalloc: error: {err}", file=sys.stderr)
+        if err.__cause__ is not None:
+            traceback.print_exception(err.__cause__, file=sys.stderr)
+        return EXIT_FAILED
+    except ValueError as err:  # validation: unknown names, bad values, bad paths
+        print(f"evalloc {args.command}: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print(
+            "evalloc: interrupted; finished runs are saved, run the same command again to resume",
+            file=sys.stderr,
+        )
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

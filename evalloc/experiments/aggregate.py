@@ -1,0 +1,192 @@
+"""Runs grouped into methods, per domain, with their curves ready for statistics.
+
+A *method* is every run of one domain that shares a configuration but for the seed
+(searcher, allocator, their parameters and the protocol's sizes). Its label is the
+allocator's name, prefixed with the searcher when a domain holds several searchers,
+and followed by the parameters or sizes only when needed to tell methods apart.
+
+Curves are computed per run from its full episode record and then downsampled
+(:func:`~evalloc.experiments.statistics.downsample`), so a grid of 25 million-episode
+runs per method never needs more than one run's returns in memory.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from evalloc.experiments.config import RunConfig
+from evalloc.experiments.grid import PAPER_ALLOCATORS
+from evalloc.experiments.statistics import (
+    PAPER_WINDOW,
+    cumulative_reward,
+    downsample,
+    moving_average,
+    moving_average_episodes,
+)
+from evalloc.experiments.storage import StoredRun
+
+
+@dataclass
+class MethodRuns:
+    """One method's runs in one domain.
+
+    Attributes:
+        domain, searcher, allocator: what the runs are.
+        label: the method's name in tables and legends (unique within the domain).
+        configs: the runs' configurations, by seed.
+        online: (runs,) each run's mean return per episode.
+        champion: (runs,) each run's final champion score (NaN where not scored).
+        wall_seconds: (runs,) each run's wall time.
+        moving_x: (P,) episode at which each moving-average point ends (1-based).
+        moving: (runs, P) moving average over the last ``window`` episodes.
+        cumulative_x: (P,) episode after which each cumulative point is taken.
+        cumulative: (runs, P) cumulative reward.
+        window: the moving average's window.
+    """
+
+    domain: str
+    searcher: str
+    allocator: str
+    label: str
+    configs: list[RunConfig]
+    online: np.ndarray
+    champion: np.ndarray
+    wall_seconds: np.ndarray
+    moving_x: np.ndarray
+    moving: np.ndarray
+    cumulative_x: np.ndarray
+    cumulative: np.ndarray
+    window: int
+
+    @property
+    def n_runs(self) -> int:
+        return len(self.configs)
+
+    @property
+    def protocol(self) -> str:
+        """The sizes of the runs, e.g. ``pop 100, 100 gen x 10000 ep``."""
+        c = self.configs[0]
+        return f"pop {c.population}, {c.generations} gen x {c.episodes_per_generation} ep"
+
+
+def _method_key(config: RunConfig) -> tuple[Any, ...]:
+    return (
+        config.searcher,
+        config.searcher_params,
+        config.allocator,
+        config.allocator_params,
+        config.population,
+        config.generations,
+        config.episodes_per_generation,
+        config.champion_episodes,
+    )
+
+
+def _order(config: RunConfig) -> tuple[Any, ...]:
+    rank = (
+        PAPER_ALLOCATORS.index(config.allocator)
+        if config.allocator in PAPER_ALLOCATORS
+        else len(PAPER_ALLOCATORS)
+    )
+    return (config.searcher, rank, config.allocator, str(config.allocator_params))
+
+
+def _labels(keys: Sequence[tuple[Any, ...]]) -> list[str]:
+    """Short unique labels: allocator, then searcher, params and sizes as needed."""
+    several_searchers = len({k[0] for k in keys}) > 1
+    labels = [f"{k[0]}+{k[2]}" if several_searchers else str(k[2]) for k in keys]
+
+    def clashing(labels: list[str]) -> set[str]:
+        return {x for x in labels if labels.count(x) > 1}
+
+    for i, k in enumerate(keys):
+        if labels[i] in clashing(labels) and k[3]:
+            labels[i] += "(" + ",".join(f"{n}={v}" for n, v in k[3]) + ")"
+    for i, k in enumerate(keys):
+        if labels[i] in clashing(labels):
+            labels[i] += f" [{k[5]}x{k[6]}, pop {k[4]}]"
+    for i, k in enumerate(keys):
+        if labels[i] in clashing(labels) and k[1]:
+            labels[i] += " {" + ",".join(f"{n}={v}" for n, v in k[1]) + "}"
+    return labels
+
+
+def collect(
+    runs: Sequence[StoredRun],
+    window: int = PAPER_WINDOW,
+    points: int = 1000,
+    curves: bool = True,
+) -> dict[str, list[MethodRuns]]:
+    """Group verified runs into methods per domain and compute their curves.
+
+    Args:
+        runs: verified runs (e.g. from :func:`~evalloc.experiments.storage.find_runs`).
+        window: the moving average's window (the paper: 1,000 episodes).
+        points: points kept per curve.
+        curves: compute the curves (False: only the per-run numbers of the summaries,
+            without reading the episode records; the curve fields are then empty).
+
+    Returns:
+        ``{domain: [method, ...]}``, domains sorted, methods in the paper's order
+        (uniform, egreedy, softmax, ie, then others).
+    """
+    by_domain: dict[str, dict[tuple[Any, ...], list[StoredRun]]] = {}
+    for run in runs:
+        by_domain.setdefault(run.config.domain, {}).setdefault(_method_key(run.config), []).append(
+            run
+        )
+    out: dict[str, list[MethodRuns]] = {}
+    for domain in sorted(by_domain):
+        groups = by_domain[domain]
+        keys = sorted(groups, key=lambda k: _order(groups[k][0].config))
+        out[domain] = [
+            _method(
+                domain,
+                label,
+                sorted(groups[key], key=lambda r: r.config.seed),
+                window,
+                points if curves else 0,
+            )
+            for key, label in zip(keys, _labels(keys), strict=True)
+        ]
+    return out
+
+
+def _method(domain: str, label: str, runs: list[StoredRun], window: int, points: int) -> MethodRuns:
+    config = runs[0].config
+    n = config.episodes
+    moving_x_all = moving_average_episodes(n, window)
+    moving_idx = downsample(moving_x_all.shape[0], points)
+    cumulative_idx = downsample(n, points)
+    moving, cumulative, online, champion, wall = [], [], [], [], []
+    for run in runs:
+        if points > 0:
+            returns = run.returns()
+            moving.append(moving_average(returns, window)[moving_idx])
+            cumulative.append(cumulative_reward(returns)[cumulative_idx])
+        else:
+            moving.append(np.zeros(0))
+            cumulative.append(np.zeros(0))
+        online.append(run.summary["online_mean_return"])
+        score = run.summary["champion_mean_return"]
+        champion.append(np.nan if score is None else score)
+        wall.append(run.summary.get("wall_seconds", np.nan))
+    return MethodRuns(
+        domain=domain,
+        searcher=config.searcher,
+        allocator=config.allocator,
+        label=label,
+        configs=[r.config for r in runs],
+        online=np.array(online, dtype=np.float64),
+        champion=np.array(champion, dtype=np.float64),
+        wall_seconds=np.array(wall, dtype=np.float64),
+        moving_x=moving_x_all[moving_idx],
+        moving=np.array(moving),
+        cumulative_x=cumulative_idx + 1,
+        cumulative=np.array(cumulative),
+        window=min(window, n),
+    )

@@ -1,0 +1,199 @@
+"""One run of an experiment, fully described by a frozen, hashable configuration.
+
+A :class:`RunConfig` names the domain, the searcher and the allocator with their
+parameters, the population, the length of the run and its seed. Nothing else decides
+the numbers a run produces, so the configuration's canonical JSON is its identity: the
+same configuration always maps to the same results folder (:attr:`RunConfig.folder_name`),
+which is what lets an interrupted grid resume without redoing finished runs.
+
+The searcher's generator and the on-line loop's seed are two independent streams
+spawned from the run's seed (:meth:`RunConfig.seeds`), so runs that differ only in the
+allocator share the initial population and the episodes' random starts (common random
+numbers, as in the loop's docstring).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+HASH_LENGTH = 10  # hex digits of sha256 in a folder name: 40 bits, collisions negligible
+
+Params = tuple[tuple[str, Any], ...]  # sorted (name, value) pairs: hashable and frozen
+
+
+def freeze_params(params: Mapping[str, Any] | Params | None, what: str) -> Params:
+    """Sorted ``(name, value)`` pairs of JSON scalars, validated.
+
+    Args:
+        params: a mapping (or already frozen pairs) of parameter names to values.
+        what: what the parameters belong to, for error messages.
+
+    Returns:
+        The parameters as a tuple of pairs sorted by name.
+
+    Raises:
+        ValueError: for a name that is not a string or a value that is not a finite
+            number, a string, a bool or None.
+    """
+    items = dict(params or {})
+    for name, value in items.items():
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"{what} parameter names must be non-empty strings, got {name!r}")
+        if isinstance(value, (np.integer, np.floating, np.bool_)):
+            value = value.item()
+            items[name] = value
+        if value is not None and not isinstance(value, (bool, int, float, str)):
+            raise ValueError(
+                f"{what} parameter {name}={value!r} must be a number, a string, a bool or "
+                "None (runs are described by JSON scalars)"
+            )
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ValueError(f"{what} parameter {name}={value!r} must be finite")
+    return tuple(sorted(items.items()))
+
+
+def _check_count(name: str, value: Any, low: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Everything that decides the numbers of one on-line run.
+
+    Args:
+        domain: a name in ``evalloc.domains.DOMAINS`` ("mountain-car", "scheduling").
+        searcher: a name known to ``evalloc.searchers.make_searcher`` ("neat", ...).
+        allocator: a name in ``evalloc.allocators.ALLOCATORS`` ("uniform", ...).
+        seed: the run's seed, a non-negative integer.
+        population: candidates per generation, at least 1.
+        generations: generations in the run, at least 1.
+        episodes_per_generation: the per-generation budget, at least 1.
+        champion_episodes: further episodes for the final champion, at least 0.
+        searcher_params: keyword arguments for the searcher (JSON scalars).
+        allocator_params: keyword arguments for the allocator (JSON scalars).
+
+    Names are checked against the registries when a grid is validated
+    (:func:`evalloc.experiments.execute.validate_configs`), not here, so that building
+    configurations stays cheap and import-free.
+    """
+
+    domain: str
+    searcher: str
+    allocator: str
+    seed: int
+    population: int = 100
+    generations: int = 100
+    episodes_per_generation: int = 10_000
+    champion_episodes: int = 1000
+    searcher_params: Params = field(default=())
+    allocator_params: Params = field(default=())
+
+    def __post_init__(self) -> None:
+        for name in ("domain", "searcher", "allocator"):
+            value = getattr(self, name)
+            if not isinstance(value, str) or not value:
+                raise ValueError(f"{name} must be a non-empty name, got {value!r}")
+        _check_count("seed", self.seed, 0)
+        _check_count("population", self.population, 1)
+        _check_count("generations", self.generations, 1)
+        _check_count("episodes_per_generation", self.episodes_per_generation, 1)
+        _check_count("champion_episodes", self.champion_episodes, 0)
+        for name in ("seed", "population", "generations", "episodes_per_generation"):
+            object.__setattr__(self, name, int(getattr(self, name)))
+        object.__setattr__(self, "champion_episodes", int(self.champion_episodes))
+        object.__setattr__(
+            self, "searcher_params", freeze_params(self.searcher_params, self.searcher)
+        )
+        object.__setattr__(
+            self, "allocator_params", freeze_params(self.allocator_params, self.allocator)
+        )
+
+    @property
+    def episodes(self) -> int:
+        """On-line episodes in the run: generations x episodes per generation."""
+        return self.generations * self.episodes_per_generation
+
+    def to_dict(self) -> dict[str, Any]:
+        """The configuration as plain JSON data (parameters as objects)."""
+        return {
+            "domain": self.domain,
+            "searcher": self.searcher,
+            "searcher_params": dict(self.searcher_params),
+            "allocator": self.allocator,
+            "allocator_params": dict(self.allocator_params),
+            "population": self.population,
+            "generations": self.generations,
+            "episodes_per_generation": self.episodes_per_generation,
+            "champion_episodes": self.champion_episodes,
+            "seed": self.seed,
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> RunConfig:
+        """Inverse of :meth:`to_dict`.
+
+        Raises:
+            ValueError: for missing or unknown keys, or invalid values.
+        """
+        known = {
+            "domain",
+            "searcher",
+            "searcher_params",
+            "allocator",
+            "allocator_params",
+            "population",
+            "generations",
+            "episodes_per_generation",
+            "champion_episodes",
+            "seed",
+        }
+        unknown = set(data) - known
+        if unknown:
+            raise ValueError(
+                f"unknown run configuration keys {sorted(unknown)}; known: {sorted(known)}"
+            )
+        try:
+            return cls(**{key: data[key] for key in known if key in data})
+        except TypeError as err:  # a required key is missing
+            raise ValueError(f"incomplete run configuration {dict(data)!r}: {err}") from None
+
+    def canonical_json(self) -> str:
+        """The configuration as JSON with sorted keys and no spaces: its identity."""
+        return json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+
+    @property
+    def digest(self) -> str:
+        """Short sha256 of :meth:`canonical_json`."""
+        return hashlib.sha256(self.canonical_json().encode()).hexdigest()[:HASH_LENGTH]
+
+    @property
+    def folder_name(self) -> str:
+        """A readable slug plus :attr:`digest`, e.g. ``mountain-car_neat_softmax_s3_1a2b3c4d5e``."""
+        slug = "_".join(
+            _slug(part) for part in (self.domain, self.searcher, self.allocator, f"s{self.seed}")
+        )
+        return f"{slug}_{self.digest}"
+
+    def seeds(self) -> tuple[np.random.Generator, int]:
+        """The searcher's generator and the on-line loop's integer seed.
+
+        Both come from ``SeedSequence(seed).spawn(2)``, so they are independent of each
+        other and the same on every machine and backend.
+        """
+        searcher_seq, loop_seq = np.random.SeedSequence(self.seed).spawn(2)
+        loop_seed = int(loop_seq.generate_state(1, dtype=np.uint64)[0])
+        return np.random.default_rng(searcher_seq), loop_seed
+
+
+def _slug(text: str) -> str:
+    """Lower-case letters, digits, dots and dashes only: safe in any file system."""
+    return re.sub(r"[^a-z0-9.-]+", "-", text.lower()).strip("-") or "x"

@@ -1,0 +1,208 @@
+"""Run one :class:`~evalloc.experiments.config.RunConfig`: build its parts, run the loop.
+
+This is the unit of work every backend ships to a worker. It returns a
+:class:`RunResult` (plain arrays and JSON-ready rows, picklable for process pools and
+Ray) and leaves writing it to the driver (:mod:`evalloc.experiments.storage`), so a
+cluster needs no shared file system and only one process ever writes a results folder.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from evalloc.experiments.config import RunConfig
+
+# Network fields stored for the champion (evalloc.networks.Network), all numeric arrays.
+NETWORK_ARRAYS = ("order", "conn_ptr", "sources", "weights", "bias", "activation", "outputs")
+
+
+@dataclass
+class RunResult:
+    """What one run measured, ready to be written.
+
+    Everything but the timing fields is a function of the configuration alone, the
+    same on every machine and backend.
+    """
+
+    config: RunConfig
+    returns: np.ndarray  # (G * e,), float64: every on-line episode's return, in order
+    choices: np.ndarray  # (G * e,), int32: candidate index within its generation
+    champion_returns: np.ndarray  # (champion_episodes,), float64
+    generations: list[dict[str, Any]]  # one row per generation (no timing)
+    champion: dict[str, np.ndarray] | None  # the champion Network's arrays, if a Network
+    wall_seconds: float
+    generation_wall_seconds: list[float] = field(default_factory=list)  # since the start
+
+    @property
+    def online_mean_return(self) -> float:
+        """Mean return per episode over the whole run."""
+        return float(self.returns.mean())
+
+    @property
+    def champion_mean_return(self) -> float | None:
+        """The final champion's mean return over its further episodes (None if none)."""
+        return float(self.champion_returns.mean()) if self.champion_returns.size else None
+
+
+def build_parts(config: RunConfig) -> tuple[Any, Any, Any, int]:
+    """The domain, searcher and allocator of a run, and the loop's seed.
+
+    Args:
+        config: the run.
+
+    Returns:
+        ``(domain, searcher, allocator, loop_seed)``.
+
+    Raises:
+        ValueError: for an unknown domain, searcher or allocator name, or parameters
+            they reject.
+    """
+    from evalloc.allocators import make_allocator
+    from evalloc.domains import get_domain
+    from evalloc.searchers import make_searcher
+
+    domain = get_domain(config.domain)
+    searcher_rng, loop_seed = config.seeds()
+    try:
+        searcher = make_searcher(
+            config.searcher,
+            domain,
+            config.population,
+            searcher_rng,
+            **dict(config.searcher_params),
+        )
+    except TypeError as err:  # an unexpected keyword: say so as a ValueError
+        raise ValueError(f"searcher {config.searcher!r}: {err}") from None
+    try:
+        allocator = make_allocator(config.allocator, **dict(config.allocator_params))
+    except TypeError as err:
+        raise ValueError(f"allocator {config.allocator!r}: {err}") from None
+    return domain, searcher, allocator, loop_seed
+
+
+def validate_configs(configs: Iterable[RunConfig]) -> None:
+    """Build every distinct domain, searcher and allocator of a grid once, before running.
+
+    Catches unknown names and rejected parameters up front rather than hours into a
+    grid. Runs nothing.
+
+    Raises:
+        ValueError: naming the first configuration whose parts cannot be built.
+    """
+    seen: set[tuple[Any, ...]] = set()
+    for config in configs:
+        key = (
+            config.domain,
+            config.searcher,
+            config.searcher_params,
+            config.population,
+            config.allocator,
+            config.allocator_params,
+        )
+        if key in seen:
+            continue
+        seen.add(key)
+        build_parts(config)
+
+
+def execute_run(
+    config: RunConfig, on_generation: Callable[[int, int], None] | None = None
+) -> RunResult:
+    """Run one configuration through the on-line loop.
+
+    Args:
+        config: the run.
+        on_generation: called as ``on_generation(done, total)`` after each generation
+            (progress reporting).
+
+    Returns:
+        The run's result.
+    """
+    from evalloc.loop import run_online
+
+    began = time.perf_counter()
+    domain, searcher, allocator, loop_seed = build_parts(config)
+
+    def callback(summary: Any) -> None:
+        if on_generation is not None:
+            on_generation(summary.generation + 1, config.generations)
+
+    with single_threaded():
+        record = run_online(
+            searcher,
+            allocator,
+            domain,
+            generations=config.generations,
+            episodes_per_generation=config.episodes_per_generation,
+            seed=loop_seed,
+            champion_episodes=config.champion_episodes,
+            callback=callback,
+        )
+    rows = []
+    for g in record.generations:
+        row: dict[str, Any] = {
+            "generation": int(g.generation),
+            "mean_return": float(g.mean_return),
+            "best_estimate": float(g.best_estimate),
+            "best_index": int(g.best_index),
+            "n_candidates": int(g.counts.shape[0]),
+            "max_count": int(g.counts.max()),
+        }
+        row.update({f"info_{k}": float(v) for k, v in sorted(g.info.items())})
+        rows.append(row)
+    return RunResult(
+        config=config,
+        returns=np.ascontiguousarray(record.returns, dtype=np.float64),
+        choices=np.ascontiguousarray(record.choices, dtype=np.int32),
+        champion_returns=np.ascontiguousarray(record.champion_returns, dtype=np.float64),
+        generations=rows,
+        champion=network_arrays(record.champion),
+        wall_seconds=time.perf_counter() - began,
+        generation_wall_seconds=[float(g.wall_seconds) for g in record.generations],
+    )
+
+
+@contextmanager
+def single_threaded() -> Iterator[None]:
+    """One thread for BLAS/OpenMP (via threadpoolctl, when installed) and torch.
+
+    Parallelism is across runs, one per core; and a fixed thread count keeps reductions
+    in the same order everywhere, so the numbers agree across backends (Ray's workers,
+    say, default to one OpenMP thread while this process may use all cores).
+    """
+    limits = None
+    try:
+        from threadpoolctl import threadpool_limits
+
+        limits = threadpool_limits(limits=1)
+    except ImportError:
+        pass
+    torch = sys.modules.get("torch")
+    torch_threads = torch.get_num_threads() if torch is not None else None
+    if torch is not None:
+        torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        if torch is not None and torch_threads is not None:
+            torch.set_num_threads(torch_threads)
+        if limits is not None:
+            limits.restore_original_limits()
+
+
+def network_arrays(policy: Any) -> dict[str, np.ndarray] | None:
+    """The arrays of a :class:`~evalloc.networks.Network` (None for other policies)."""
+    from evalloc.networks import Network
+
+    if not isinstance(policy, Network):
+        return None
+    arrays = {name: np.asarray(getattr(policy, name)) for name in NETWORK_ARRAYS}
+    arrays["n_inputs"] = np.asarray(policy.n_inputs, dtype=np.int64)
+    return arrays

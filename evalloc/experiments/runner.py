@@ -1,0 +1,108 @@
+"""Run a grid into a results folder, resuming whatever an earlier attempt finished.
+
+``run_grid`` validates every configuration first (unknown names and rejected
+parameters fail before anything runs), takes the folder's lock, keeps every run whose
+folder verifies (:func:`~evalloc.experiments.storage.verify_run`), and executes the
+rest on the chosen backend, writing each result atomically as it arrives. Killed at
+any point and started again with the same grid, it redoes only the runs that had not
+been written, and ends with the same files as an uninterrupted grid.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+from evalloc.experiments.backends import Backend, SerialBackend
+from evalloc.experiments.config import RunConfig
+from evalloc.experiments.execute import validate_configs
+from evalloc.experiments.progress import Progress
+from evalloc.experiments.storage import (
+    GRID_FILE,
+    CorruptRunError,
+    StoredRun,
+    locked_results,
+    verify_run,
+    write_json_atomic,
+    write_run,
+)
+
+
+@dataclass(frozen=True)
+class GridOutcome:
+    """What :func:`run_grid` did.
+
+    Attributes:
+        runs: every run of the grid, verified, in grid order.
+        reused: runs that were already finished and kept.
+        executed: runs executed now.
+        wall_seconds: the grid's wall time (this attempt).
+    """
+
+    runs: list[StoredRun]
+    reused: int
+    executed: int
+    wall_seconds: float
+
+
+def run_grid(
+    configs: Iterable[RunConfig],
+    results: Path | str,
+    backend: Backend | None = None,
+    progress: Progress | None = None,
+) -> GridOutcome:
+    """Execute every unfinished run of a grid and write it under ``results``.
+
+    Args:
+        configs: the grid's runs (e.g. ``Grid.configs()``); duplicates are refused.
+        results: the results folder; run ``c`` lives in ``results / c.folder_name``.
+        backend: where runs execute (serial by default).
+        progress: progress reporting (none by default).
+
+    Returns:
+        The outcome, with every run verified.
+
+    Raises:
+        ValueError: for invalid configurations, duplicates, a results path that is a
+            file, or a folder locked by another grid.
+        RunFailedError: when a run raises (finished runs stay written).
+    """
+    began = time.perf_counter()
+    configs = list(configs)
+    if len(set(configs)) != len(configs):
+        raise ValueError("the grid lists the same run twice")
+    validate_configs(configs)
+    backend = backend if backend is not None else SerialBackend()
+    progress = progress if progress is not None else Progress()
+    results = Path(results)
+    with locked_results(results):
+        write_json_atomic(
+            results / GRID_FILE,
+            {"format": "evalloc-grid/1", "runs": [c.to_dict() for c in configs]},
+        )
+        stored: dict[RunConfig, StoredRun] = {}
+        todo: list[RunConfig] = []
+        for config in configs:
+            folder = results / config.folder_name
+            try:
+                stored[config] = verify_run(folder, expected=config)
+            except CorruptRunError as err:
+                if folder.exists():
+                    progress.note(f"redoing {config.folder_name}: {err}")
+                todo.append(config)
+        progress.start(len(todo), len(stored))
+        try:
+            for result in backend.execute(todo, progress):
+                run = write_run(result, results / result.config.folder_name)
+                stored[result.config] = run
+                progress.run_finished(result.config.folder_name, result.wall_seconds)
+        finally:
+            progress.close()
+    return GridOutcome(
+        runs=[stored[c] for c in configs],
+        reused=len(configs) - len(todo),
+        executed=len(todo),
+        wall_seconds=time.perf_counter() - began,
+    )
