@@ -13,6 +13,7 @@ grid of runs can name them. Libraries are imported only when their searcher is m
 
 from __future__ import annotations
 
+import inspect
 from typing import Any
 
 import numpy as np
@@ -52,7 +53,9 @@ def make_searcher(
             raise ValueError(
                 f"unknown NEAT parameter in {sorted(params)}; allowed: {', '.join(fields)}"
             ) from None
-        return NEAT(domain.n_inputs, domain.n_outputs, rng=rng, config=config, population=population)
+        return NEAT(
+            domain.n_inputs, domain.n_outputs, rng=rng, config=config, population=population
+        )
     if name == "cma":
         from evalloc.searchers.cma import CMAES
 
@@ -67,9 +70,8 @@ def make_searcher(
 def _construct(
     cls: type, domain: Any, population: int, rng: np.random.Generator, params: dict[str, Any]
 ) -> Searcher:
-    import inspect
-
-    allowed = set(inspect.signature(cls).parameters) - {"n_inputs", "n_outputs", "rng", "population"}
+    fixed = {"n_inputs", "n_outputs", "rng", "population"}
+    allowed = set(inspect.signature(cls).parameters) - fixed
     unknown = sorted(set(params) - allowed)
     if unknown:
         raise ValueError(
