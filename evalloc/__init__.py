@@ -8,3 +8,5 @@ fitness estimates back to the policy-search method.
 """
 
 __version__ = "0.1.0"
+
+from evalloc import domains  # noqa: F401  (registers the gymnasium ids on import)

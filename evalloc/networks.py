@@ -31,6 +31,11 @@ ACTIVATIONS = {"identity": IDENTITY, "sigmoid": SIGMOID, "tanh": TANH, "relu": R
 
 SIGMOID_SLOPE = 4.9
 
+NetworkArrays = tuple[
+    np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray
+]
+"""``(order, conn_ptr, sources, weights, bias, activation, outputs)``, as kernels take them."""
+
 
 @dataclass(frozen=True, eq=False)
 class Network:
@@ -61,7 +66,7 @@ class Network:
     def n_connections(self) -> int:
         return int(self.sources.shape[0])
 
-    def arrays(self) -> tuple[np.ndarray, ...]:
+    def arrays(self) -> NetworkArrays:
         """The arrays compiled kernels take, in the order :func:`forward_into` takes them."""
         return (
             self.order,
@@ -198,7 +203,7 @@ def _activate(code: int, s: float) -> float:
 
 
 @numba.njit(cache=True)
-def forward_into(x, values, order, conn_ptr, sources, weights, bias, activation, outputs, out):  # type: ignore[no-untyped-def]
+def forward_into(x, values, order, conn_ptr, sources, weights, bias, activation, outputs, out):
     """Compiled forward pass: fill ``out`` with the outputs for input ``x``.
 
     ``values`` is scratch space of length ``n_nodes``. Callable from other numba code,
@@ -207,13 +212,18 @@ def forward_into(x, values, order, conn_ptr, sources, weights, bias, activation,
     n_in = x.shape[0]
     for i in range(n_in):
         values[i] = x[i]
-    for i in range(n_in, values.shape[0]):
-        values[i] = _activate(activation[i], bias[i])
+    if order.shape[0] < values.shape[0] - n_in:
+        # Some node is never evaluated and keeps activation(bias). Skipped when every
+        # node is in ``order`` (all constructors' networks): it would cost an exp each.
+        for i in range(n_in, values.shape[0]):
+            values[i] = _activate(activation[i], bias[i])
     for k in range(order.shape[0]):
         node = order[k]
         s = bias[node]
         for j in range(conn_ptr[k], conn_ptr[k + 1]):
-            s += weights[j] * values[sources[j]]
+            # An unsigned index spares numba's negative-index wraparound on this gather,
+            # the pass's most frequent operation (sources are valid node numbers).
+            s += weights[j] * values[numba.uint64(sources[j])]
         values[node] = _activate(activation[node], s)
     for o in range(outputs.shape[0]):
         out[o] = values[outputs[o]]

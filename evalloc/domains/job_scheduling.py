@@ -1,0 +1,547 @@
+"""Server job scheduling (Whiteson and Stone 2006, Sec. 4.2; Whiteson and Stone 2004).
+
+A server completes one job per step from a queue that starts with 100 jobs and receives
+one new job on each of the first 100 steps; each completed job pays its type's utility
+at its age (the paper's Figure 3, slopes as in DESIGN.md). The scheduler sees how many
+jobs of each type wait in each of four age ranges and picks a (type, age range) pair.
+Three forms with one semantics: :class:`ServerJobSchedulingEnv` (reference),
+:class:`ServerJobSchedulingVectorEnv` (arrays over sub-environments) and the compiled
+kernel behind :class:`ServerJobScheduling` (``episode`` / ``episodes``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numba
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode
+
+from evalloc.domains.base import (
+    Domain,
+    DomainVectorEnv,
+    Policy,
+    masked_argmax,
+    masked_argmax_reference,
+)
+from evalloc.networks import Network, forward_into
+
+N_TYPES = 4  # job types 1..4 of the paper are type indices 0..3
+N_RANGES = 4  # age ranges [0, 50), [50, 100), [100, 150), [150, inf)
+RANGE_WIDTH = 50
+N_PAIRS = N_TYPES * N_RANGES  # features and actions: index 4 * type_index + range_index
+N_INITIAL = 100  # jobs in the queue at the start
+N_ARRIVALS = 100  # one new job on each of the first 100 steps
+EPISODE_STEPS = N_INITIAL + N_ARRIVALS  # one job completed per step until the queue is empty
+INPUT_SCALE = 25.0  # network inputs are the counts divided by 25
+
+
+def utility(type_index: int, age: int) -> float:
+    """Utility of completing a job of type ``type_index + 1`` at ``age`` (DESIGN.md's table).
+
+    Args:
+        type_index: 0..3 for the paper's job types 1..4.
+        age: steps the job has waited, >= 0.
+
+    Returns:
+        The reward for completing it (never positive).
+    """
+    if type_index == 0:  # indifferent until 100 steps, then increasingly unhappy
+        if age <= 50:
+            return 0.0
+        if age <= 100:
+            return 0.0
+        if age <= 150:
+            return 100.0 - age
+        return 250.0 - 2.0 * age
+    if type_index == 1:
+        if age <= 50:
+            return 0.0
+        if age <= 100:
+            return 0.0
+        if age <= 150:
+            return 200.0 - 2.0 * age
+        return 50.0 - age
+    if type_index == 2:  # wants its job soon; indifferent once it is 100 steps old
+        if age <= 50:
+            return -1.0 * age
+        if age <= 100:
+            return 50.0 - 2.0 * age
+        return -150.0
+    if type_index == 3:
+        if age <= 50:
+            return -2.0 * age
+        if age <= 100:
+            return -1.0 * age - 50.0
+        return -150.0
+    raise ValueError("type_index must be 0, 1, 2 or 3 (job types 1..4)")
+
+
+def age_range(age: int) -> int:
+    """Index of the age range holding ``age``: [0, 50), [50, 100), [100, 150), [150, inf)."""
+    return min(age // RANGE_WIDTH, N_RANGES - 1)
+
+
+_utility = numba.njit(cache=True)(utility)
+_age_range = numba.njit(cache=True)(age_range)
+
+# Utilities of every (type, age) an episode can reach (ages 0..199), for the VectorEnv.
+UTILITY_TABLE = np.array(
+    [[utility(k, a) for a in range(EPISODE_STEPS + 1)] for k in range(N_TYPES)]
+)  # (4, 201), float64
+
+
+def draw_starts(rng: np.random.Generator, n: int) -> np.ndarray:
+    """The job types of ``n`` episodes, ``(n, 200)`` int8 in 0..3, each type equally likely.
+
+    Row entries 0..99 are the initial queue, front first; entry 100 + t is the job that
+    arrives in step t.
+    """
+    return rng.integers(0, N_TYPES, size=(n, EPISODE_STEPS), dtype=np.int8)
+
+
+def _observation_space() -> spaces.Box:
+    return spaces.Box(0, N_INITIAL, shape=(N_PAIRS,), dtype=np.int64)
+
+
+class ServerJobSchedulingEnv(gymnasium.Env[np.ndarray, np.int64]):
+    """Server job scheduling as in the paper: the readable reference of its semantics.
+
+    - Observation: the 16 counts of waiting jobs per (type, age range), int64,
+      type-major: index ``4 * type_index + range_index`` (type 1's four ranges first);
+      ranges [0, 50), [50, 100), [100, 150), [150, inf).
+    - Actions: ``Discrete(16)``, index ``4 * type_index + range_index``: complete the
+      oldest job of that type in that range (ties: the earliest in the queue); if there
+      is none, the oldest job in the whole queue (ties: the earliest in the queue).
+      ``info["action_mask"]`` (int8, 16) marks the non-empty pairs after every reset
+      and step.
+    - Reward: the completed job's utility at its current age (:func:`utility`).
+    - Within a step: complete the chosen job, then every waiting job ages by one, then
+      (on the first 100 steps) the new job arrives at the back of the queue with age 0.
+    - Start state: 100 jobs of age 0; the episode's draw (``reset(options={"start":
+      types})``, 200 types in 0..3, else ``draw_starts(self.np_random, 1)[0]``) gives
+      their types in queue order, then the types of the 100 arrivals.
+    - Episode end: terminated when the queue is empty, after exactly 200 steps.
+      Stepping after the end raises ``RuntimeError``.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012 (gymnasium's convention)
+
+    def __init__(self, render_mode: str | None = None) -> None:
+        if render_mode is not None:
+            raise ValueError("ServerJobSchedulingEnv does not render; render_mode must be None")
+        self.observation_space = _observation_space()
+        self.action_space = spaces.Discrete(N_PAIRS)
+        self.start: np.ndarray | None = None  # this episode's draw, (200,) int8
+        self._types: list[int] = []  # the queue, front first
+        self._ages: list[int] = []
+        self._steps = 0
+
+    @property
+    def queue(self) -> tuple[np.ndarray, np.ndarray]:
+        """The waiting jobs front first: ``(type_indices, ages)``, both int64 (copies)."""
+        return np.array(self._types, dtype=np.int64), np.array(self._ages, dtype=np.int64)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode; ``options={"start": types}`` fixes its 200 job types."""
+        super().reset(seed=seed)
+        options = dict(options or {})
+        start = options.pop("start", None)
+        if options:
+            raise ValueError(f"unknown reset options {sorted(options)}; allowed: 'start'")
+        if start is None:
+            self.start = draw_starts(self.np_random, 1)[0]
+        else:
+            self.start = JOB_SCHEDULING.check_starts(np.asarray(start)[None])[0]
+        self._types = [int(k) for k in self.start[:N_INITIAL]]
+        self._ages = [0] * N_INITIAL
+        self._steps = 0
+        obs = self._observation()
+        return obs, {"action_mask": (obs > 0).astype(np.int8)}
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Complete the job ``action`` = 4 * type_index + range_index asks for."""
+        if self.start is None:
+            raise RuntimeError("call reset() before step()")
+        if not self._types:
+            raise RuntimeError("the episode has ended; call reset() before stepping again")
+        if not self.action_space.contains(action):
+            raise ValueError(
+                "action must be an integer in 0..15, 4 * type_index + age_range_index, "
+                f"got {action!r}"
+            )
+        type_index, range_index = divmod(int(action), N_RANGES)
+        position = self._oldest(lambda k, a: k == type_index and age_range(a) == range_index)
+        if position is None:
+            position = self._oldest(lambda k, a: True)
+        assert position is not None  # the queue is not empty
+        reward = utility(self._types.pop(position), self._ages.pop(position))
+        self._ages = [a + 1 for a in self._ages]
+        if self._steps < N_ARRIVALS:
+            self._types.append(int(self.start[N_INITIAL + self._steps]))
+            self._ages.append(0)
+        self._steps += 1
+        obs = self._observation()
+        terminated = not self._types
+        return obs, reward, terminated, False, {"action_mask": (obs > 0).astype(np.int8)}
+
+    def _oldest(self, matches: Any) -> int | None:
+        """Queue position of the oldest job with ``matches(type, age)``, the earliest on ties."""
+        best = None
+        for position, (k, a) in enumerate(zip(self._types, self._ages, strict=True)):
+            if matches(k, a) and (best is None or a > self._ages[best]):
+                best = position
+        return best
+
+    def _observation(self) -> np.ndarray:
+        counts = np.zeros(N_PAIRS, dtype=np.int64)
+        for k, a in zip(self._types, self._ages, strict=True):
+            counts[N_RANGES * k + age_range(a)] += 1
+        return counts
+
+
+# Slot j of a vectorized queue holds job j of the draw: slots 0..99 the initial jobs
+# (born at step 0), slot 100 + t the job arriving in step t (age 0 at step t + 1). Slot
+# order is queue order, and ages never increase along it.
+_BIRTH_STEP = np.concatenate(
+    [np.zeros(N_INITIAL, dtype=np.int64), np.arange(1, N_ARRIVALS + 1, dtype=np.int64)]
+)
+
+
+class ServerJobSchedulingVectorEnv(DomainVectorEnv):
+    """Server job scheduling for ``num_envs`` servers at once, state as arrays.
+
+    Same semantics as :class:`ServerJobSchedulingEnv`; observations ``(num_envs, 16)``,
+    ``info["action_mask"]`` ``(num_envs, 16)`` int8. Autoreset modes and reset options as
+    in :class:`~evalloc.domains.base.DomainVectorEnv`.
+    """
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        render_mode: str | None = None,
+    ) -> None:
+        super().__init__(
+            JOB_SCHEDULING,
+            num_envs,
+            _observation_space(),
+            spaces.Discrete(N_PAIRS),
+            autoreset_mode,
+            render_mode,
+        )
+        self.waiting = np.zeros((self.num_envs, EPISODE_STEPS), dtype=np.bool_)  # slot in queue
+        self.steps = np.zeros(self.num_envs, dtype=np.int64)  # (num_envs,) steps this episode
+        self._counts = np.zeros((self.num_envs, N_PAIRS), dtype=np.int64)
+
+    def _ages(self, rows: np.ndarray) -> np.ndarray:
+        """Age of every slot of the given sub-environments (meaningless where not waiting)."""
+        return self.steps[rows, None] - _BIRTH_STEP[None, :]
+
+    def _count(self) -> None:
+        assert self.starts is not None
+        rows = np.arange(self.num_envs)
+        ranges = np.clip(self._ages(rows) // RANGE_WIDTH, 0, N_RANGES - 1)
+        index = rows[:, None] * N_PAIRS + N_RANGES * self.starts + ranges
+        counts = np.bincount(index[self.waiting], minlength=self.num_envs * N_PAIRS)
+        self._counts = counts.reshape(self.num_envs, N_PAIRS)
+
+    def _set_state(self, mask: np.ndarray) -> None:
+        self.waiting[mask] = False
+        self.waiting[mask, :N_INITIAL] = True
+        self.steps[mask] = 0
+        self._count()
+
+    def _advance(
+        self, actions: np.ndarray, mask: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        assert self.starts is not None
+        rewards = np.zeros(self.num_envs)
+        terminated = np.zeros(self.num_envs, dtype=np.bool_)
+        truncated = np.zeros(self.num_envs, dtype=np.bool_)
+        rows = np.flatnonzero(mask)
+        if rows.size:
+            types = self.starts[rows].astype(np.int64)
+            waiting = self.waiting[rows]
+            ages = self._ages(rows)
+            type_index, range_index = np.divmod(actions[rows], N_RANGES)
+            in_pair = (
+                waiting
+                & (types == type_index[:, None])
+                & (np.minimum(ages // RANGE_WIDTH, N_RANGES - 1) == range_index[:, None])
+            )
+            # The first slot in queue order is the oldest, and the earliest on ties.
+            chosen = np.where(in_pair.any(axis=1), in_pair.argmax(axis=1), waiting.argmax(axis=1))
+            picked = np.arange(rows.size)
+            rewards[rows] = UTILITY_TABLE[types[picked, chosen], ages[picked, chosen]]
+            self.waiting[rows, chosen] = False
+            arriving = rows[self.steps[rows] < N_ARRIVALS]
+            self.waiting[arriving, N_INITIAL + self.steps[arriving]] = True
+            self.steps[rows] += 1
+            terminated[rows] = ~self.waiting[rows].any(axis=1)
+            self._count()
+        return rewards, terminated, truncated
+
+    def _observe(self) -> np.ndarray:
+        return self._counts.copy()
+
+    def _info(self) -> dict[str, Any]:
+        return {
+            "action_mask": (self._counts > 0).astype(np.int8),
+            "_action_mask": np.ones(self.num_envs, dtype=np.bool_),
+        }
+
+
+# -- compiled kernel ----------------------------------------------------------------
+#
+# The kernel does not keep a list: a job's age is fixed by its birth step (0 for the
+# initial 100, t + 1 for the arrival of step t), so it keeps the initial jobs of each
+# type in queue order with a pointer to the first still waiting (chosen pairs and the
+# fallback always take the earliest of a type, so the waiting ones are a suffix), a
+# waiting flag per arrival, and the 16 counts, updated as jobs leave and change range.
+
+
+@numba.njit(cache=True)
+def _valid_types(types):
+    for i in range(types.shape[0]):
+        if types[i] < 0 or types[i] >= N_TYPES:
+            return False
+    return True
+
+
+@numba.njit(cache=True)
+def _oldest_arrival_in_range(start, arrived, type_index, range_index, step):
+    """The arrival t of ``type_index`` with age ``step - t - 1`` in range, oldest first."""
+    last = min(step - 1 - RANGE_WIDTH * range_index, N_ARRIVALS - 1)
+    first = 0
+    if range_index < N_RANGES - 1:
+        first = max(0, step - RANGE_WIDTH * (range_index + 1))
+    for t in range(first, last + 1):
+        if arrived[t] and start[N_INITIAL + t] == type_index:
+            return t
+    return -1  # not reached: the caller has checked the pair's count
+
+
+@numba.njit(cache=True)
+def _run_schedule(start, masked, x, values, out, allowed, net_arrays):
+    order, conn_ptr, sources, weights, bias, activation, outputs = net_arrays
+    counts = np.zeros(N_PAIRS, dtype=np.int64)
+    # Initial jobs grouped by type in queue order: type k owns initial[lo[k]:hi[k]] and
+    # its waiting ones are initial[head[k]:hi[k]].
+    lo = np.zeros(N_TYPES, dtype=np.int64)
+    for j in range(N_INITIAL):
+        counts[N_RANGES * start[j]] += 1
+    for k in range(1, N_TYPES):
+        lo[k] = lo[k - 1] + counts[N_RANGES * (k - 1)]
+    hi = np.empty(N_TYPES, dtype=np.int64)
+    for k in range(N_TYPES):
+        hi[k] = lo[k] + counts[N_RANGES * k]
+    head = lo.copy()
+    initial = np.empty(N_INITIAL, dtype=np.int64)
+    fill = lo.copy()
+    for j in range(N_INITIAL):
+        initial[fill[start[j]]] = j
+        fill[start[j]] += 1
+    arrived = np.zeros(N_ARRIVALS, dtype=np.bool_)  # waiting flag of each arrival
+    first_arrival = 0  # no arrival before this one is still waiting
+    if not masked:
+        allowed[:] = True
+    total = 0.0
+    for step in range(EPISODE_STEPS):
+        for i in range(N_PAIRS):
+            x[i] = counts[i] / INPUT_SCALE
+        forward_into(x, values, order, conn_ptr, sources, weights, bias, activation, outputs, out)
+        if masked:
+            for i in range(N_PAIRS):
+                allowed[i] = counts[i] > 0
+        action = masked_argmax(out, allowed)
+        k = action // N_RANGES
+        r = action % N_RANGES
+        if counts[action] > 0:
+            if head[k] < hi[k] and _age_range(step) == r:
+                head[k] += 1  # initial jobs are the oldest of their type
+                age = step
+            else:
+                t = _oldest_arrival_in_range(start, arrived, k, r, step)
+                arrived[t] = False
+                age = step - t - 1
+        else:  # the oldest job in the queue: an initial one if any waits, else an arrival
+            k = -1
+            for kind in range(N_TYPES):
+                if head[kind] < hi[kind] and (k < 0 or initial[head[kind]] < initial[head[k]]):
+                    k = kind
+            if k >= 0:
+                head[k] += 1
+                age = step
+            else:
+                while not arrived[first_arrival]:
+                    first_arrival += 1
+                t = first_arrival
+                arrived[t] = False
+                k = start[N_INITIAL + t]
+                age = step - t - 1
+        counts[N_RANGES * k + _age_range(age)] -= 1
+        total += _utility(k, age)
+        # Every waiting job ages by one; those turning 50, 100 or 150 change range.
+        for r in range(1, N_RANGES):
+            born = step + 1 - RANGE_WIDTH * r
+            if born == 0:
+                for kind in range(N_TYPES):
+                    moved = hi[kind] - head[kind]
+                    counts[N_RANGES * kind + r - 1] -= moved
+                    counts[N_RANGES * kind + r] += moved
+            elif 1 <= born <= N_ARRIVALS and arrived[born - 1]:
+                kind = start[N_INITIAL + born - 1]
+                counts[N_RANGES * kind + r - 1] -= 1
+                counts[N_RANGES * kind + r] += 1
+        if step < N_ARRIVALS:
+            arrived[step] = True
+            counts[N_RANGES * start[N_INITIAL + step]] += 1
+    return total
+
+
+@numba.njit(cache=True)
+def _episode_kernel(order, conn_ptr, sources, weights, bias, activation, outputs, start, masked):
+    if not _valid_types(start):
+        return np.nan, -1
+    net_arrays = (order, conn_ptr, sources, weights, bias, activation, outputs)
+    x = np.empty(N_PAIRS)
+    values = np.empty(bias.shape[0])
+    out = np.empty(outputs.shape[0])
+    allowed = np.empty(N_PAIRS, dtype=np.bool_)
+    return _run_schedule(start, masked, x, values, out, allowed, net_arrays), EPISODE_STEPS
+
+
+@numba.njit(cache=True)
+def _episodes_kernel(order, conn_ptr, sources, weights, bias, activation, outputs, starts, masked):
+    net_arrays = (order, conn_ptr, sources, weights, bias, activation, outputs)
+    x = np.empty(N_PAIRS)
+    values = np.empty(bias.shape[0])
+    out = np.empty(outputs.shape[0])
+    allowed = np.empty(N_PAIRS, dtype=np.bool_)
+    n = starts.shape[0]
+    returns = np.empty(n)
+    for e in range(n):
+        returns[e] = _run_schedule(starts[e], masked, x, values, out, allowed, net_arrays)
+    return returns, np.full(n, EPISODE_STEPS, dtype=np.int64)
+
+
+@numba.njit(cache=True)
+def _act_batch_kernel(order, conn_ptr, sources, weights, bias, activation, outputs, counts, masked):
+    x = np.empty(N_PAIRS)
+    values = np.empty(bias.shape[0])
+    out = np.empty(outputs.shape[0])
+    allowed = np.ones(N_PAIRS, dtype=np.bool_)
+    actions = np.empty(counts.shape[0], dtype=np.int64)
+    for e in range(counts.shape[0]):
+        for i in range(N_PAIRS):
+            x[i] = counts[e, i] / INPUT_SCALE
+            if masked:
+                allowed[i] = counts[e, i] > 0
+        forward_into(x, values, order, conn_ptr, sources, weights, bias, activation, outputs, out)
+        actions[e] = masked_argmax(out, allowed)
+    return actions
+
+
+class ServerJobScheduling(Domain):
+    """The server job scheduling domain (see :class:`ServerJobSchedulingEnv`).
+
+    Network encoding: 16 inputs, the observation's counts divided by 25; 16 outputs, one
+    per action. The action is the first argmax over the non-empty pairs (``masked``,
+    the default) or over all 16 (``masked=False``; an empty pair then falls back to the
+    oldest job, as in the Env).
+
+    Starts: ``(n, 200)`` int8 job types in 0..3 (initial queue, then arrivals).
+
+    Args:
+        masked: restrict a network's argmax to the non-empty pairs.
+    """
+
+    name = "scheduling"
+    env_id = "evalloc/ServerJobScheduling-v0"
+    n_inputs = N_PAIRS
+    n_outputs = N_PAIRS
+    start_shape = (EPISODE_STEPS,)
+    start_dtype = np.int8
+    start_description = "a start is 200 job types, each 0, 1, 2 or 3"
+
+    def __init__(self, masked: bool = True) -> None:
+        super().__init__()
+        if not isinstance(masked, bool):
+            raise ValueError(f"masked must be True or False, got {masked!r}")
+        self.masked = masked
+
+    def _draw(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        return draw_starts(rng, n)
+
+    def _valid_starts(self, starts: np.ndarray) -> np.ndarray:
+        return np.asarray(np.isin(starts, np.arange(N_TYPES)).all(axis=1))
+
+    def _episode(self, net: Network, start: np.ndarray) -> tuple[float, int]:
+        if (
+            type(start) is not np.ndarray
+            or start.dtype != np.int8
+            or start.shape != (EPISODE_STEPS,)
+        ):
+            start = self.check_starts(np.asarray(start)[None])[0]
+        episode_return, length = _episode_kernel(*net.arrays(), start, self.masked)
+        if length < 0:
+            self.check_starts(start[None])  # raises, saying what is expected
+        return episode_return, length
+
+    def _episodes(self, net: Network, starts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        returns, lengths = _episodes_kernel(*net.arrays(), starts, self.masked)
+        return returns, lengths
+
+    def encode(self, obs: np.ndarray) -> np.ndarray:
+        """The 16 network inputs: the counts divided by 25."""
+        return np.asarray(obs, dtype=np.float64) / INPUT_SCALE
+
+    def act(self, net: Network, obs: np.ndarray) -> int:
+        """The first argmax of ``net``'s outputs, over the non-empty pairs if ``masked``."""
+        out = net.forward(self.encode(obs))
+        if self.masked:
+            return masked_argmax_reference(out, np.asarray(obs) > 0)
+        return int(np.argmax(out))
+
+    def _act_batch(self, net: Network, observations: np.ndarray) -> np.ndarray:
+        observations = np.asarray(observations, dtype=np.int64)
+        if observations.ndim != 2 or observations.shape[1] != N_PAIRS:
+            raise ValueError(
+                f"observations must have shape (num_envs, {N_PAIRS}), got {observations.shape}"
+            )
+        actions: np.ndarray = _act_batch_kernel(*net.arrays(), observations, self.masked)
+        return actions
+
+
+JOB_SCHEDULING = ServerJobScheduling()
+
+
+# -- reference policies ---------------------------------------------------------------
+
+
+def random_policy(rng: np.random.Generator) -> Policy:
+    """A policy that picks uniformly among the non-empty (type, age range) pairs."""
+    return lambda obs, info: int(rng.choice(np.flatnonzero(info["action_mask"])))
+
+
+def oldest_job_first(env: gymnasium.Env) -> Policy:
+    """First come, first served: always complete the job at the front of ``env``'s queue.
+
+    The front job is the oldest (the earliest of the oldest), so asking for its pair
+    completes exactly that job. Reads the queue of ``env.unwrapped``, a
+    :class:`ServerJobSchedulingEnv`.
+    """
+    scheduler = env.unwrapped
+    if not isinstance(scheduler, ServerJobSchedulingEnv):
+        raise TypeError(f"oldest_job_first needs a ServerJobSchedulingEnv, got {scheduler}")
+
+    def policy(obs: np.ndarray, info: dict[str, Any]) -> int:
+        types, ages = scheduler.queue
+        return int(N_RANGES * types[0] + age_range(int(ages[0])))
+
+    return policy
