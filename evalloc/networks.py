@@ -124,13 +124,21 @@ class Network:
         """
         bias = bias or {}
         edges = list(edges)
-        ids = set(range(n_inputs)) | set(output_ids)
+        output_set = set(output_ids)
+        if len(output_set) != len(output_ids) or any(o < n_inputs for o in output_set):
+            raise ValueError(
+                f"output ids must be distinct and not input ids (0..{n_inputs - 1}), "
+                f"got {list(output_ids)}"
+            )
+        ids = set(range(n_inputs)) | output_set
         for s, t, _ in edges:
+            if s < 0 or t < 0:
+                raise ValueError(f"edge {s}->{t}: node ids must be non-negative")
             ids.add(s)
             ids.add(t)
             if t < n_inputs:
                 raise ValueError(f"edge {s}->{t} enters input node {t}; inputs take no edges")
-        hidden = sorted(i for i in ids if i >= n_inputs and i not in set(output_ids))
+        hidden = sorted(i for i in ids if i >= n_inputs and i not in output_set)
         index = {i: i for i in range(n_inputs)}
         for k, i in enumerate(list(output_ids) + hidden):
             index[i] = n_inputs + k
@@ -154,7 +162,9 @@ class Network:
         for i, k in index.items():
             if i >= n_inputs:
                 bias_arr[k] = bias.get(i, 0.0)
-                act_arr[k] = activation if isinstance(activation, int) else activation[i]
+                act_arr[k] = (
+                    activation if isinstance(activation, (int, np.integer)) else activation[i]
+                )
         return cls(
             n_inputs=n_inputs,
             order=np.asarray(order, dtype=np.int64),

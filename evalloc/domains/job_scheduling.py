@@ -436,6 +436,7 @@ def _act_batch_kernel(order, conn_ptr, sources, weights, bias, activation, outpu
     values = np.empty(bias.shape[0])
     out = np.empty(outputs.shape[0])
     allowed = np.ones(N_PAIRS, dtype=np.bool_)
+    everything = np.ones(N_PAIRS, dtype=np.bool_)
     actions = np.empty(counts.shape[0], dtype=np.int64)
     for e in range(counts.shape[0]):
         for i in range(N_PAIRS):
@@ -443,7 +444,10 @@ def _act_batch_kernel(order, conn_ptr, sources, weights, bias, activation, outpu
             if masked:
                 allowed[i] = counts[e, i] > 0
         forward_into(x, values, order, conn_ptr, sources, weights, bias, activation, outputs, out)
-        actions[e] = masked_argmax(out, allowed)
+        action = masked_argmax(out, allowed)
+        if action < 0:  # an empty queue (a final observation): any pair will do
+            action = masked_argmax(out, everything)
+        actions[e] = action
     return actions
 
 
@@ -502,9 +506,13 @@ class ServerJobScheduling(Domain):
         return np.asarray(obs, dtype=np.float64) / INPUT_SCALE
 
     def act(self, net: Network, obs: np.ndarray) -> int:
-        """The first argmax of ``net``'s outputs, over the non-empty pairs if ``masked``."""
+        """The first argmax of ``net``'s outputs, over the non-empty pairs if ``masked``.
+
+        On an empty queue (the final observation, where no step follows) the argmax
+        is over all pairs, so that the action is still a valid one.
+        """
         out = net.forward(self.encode(obs))
-        if self.masked:
+        if self.masked and np.any(obs):  # an empty queue (a final observation): any pair
             return masked_argmax_reference(out, np.asarray(obs) > 0)
         return int(np.argmax(out))
 
