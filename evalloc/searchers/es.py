@@ -1,0 +1,275 @@
+"""An evolution strategy of antithetic parameter perturbations, stepped by torch.optim.
+
+The natural-evolution-strategy gradient of Salimans et al. 2017 ("Evolution
+Strategies as a Scalable Alternative to Reinforcement Learning"): each generation
+perturbs the flattened parameters ``theta`` of a torch policy with Gaussian noise in
+antithetic pairs ``theta + sigma * eps`` and ``theta - sigma * eps``, replaces the
+fitness estimates by centered ranks, and estimates the gradient of the expected
+fitness as ``sum_i u_i eps_i / (n sigma)``. The estimate is handed to a
+``torch.optim`` optimizer (Adam by default), which takes the step; the policy-gradient
+flavour the paper's future work asks about (Whiteson and Stone 2006, section 6).
+
+Policies: a linear layer or an ``nn.Sequential`` of ``Linear`` layers with ``Tanh``,
+``ReLU`` or ``Identity`` between them maps onto :func:`evalloc.networks.mlp_network`
+(the compiled fast path of the built-in domains); any other module runs as a callable
+through the general path (:class:`evalloc.domains.generic.GymDomain`).
+
+torch is imported here only, so importing evalloc does not need it.
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+from collections.abc import Callable, Iterator, Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import scipy.stats
+import torch
+
+from evalloc.domains.generic import TorchModulePolicy
+from evalloc.networks import Network, mlp_network
+from evalloc.searchers.base import Searcher, ranked_fitness
+from evalloc.searchers.cma import PAPER_POPULATION, check_policy_shape
+
+if TYPE_CHECKING:
+    from evalloc.allocators.base import Estimates
+
+# torch hidden-layer activations the compiled Network computes identically.
+_FAST_ACTIVATIONS: dict[type, str] = {
+    torch.nn.Tanh: "tanh",
+    torch.nn.ReLU: "relu",
+    torch.nn.Identity: "identity",
+}
+
+
+def network_layout(module: torch.nn.Module) -> tuple[int, tuple[int, ...], int, str] | None:
+    """How a torch module maps onto :func:`~evalloc.networks.mlp_network`, if it does.
+
+    Returns:
+        ``(n_inputs, hidden, n_outputs, hidden_activation)`` for a biased ``Linear`` or
+        an ``nn.Sequential`` of biased ``Linear`` layers separated by one shared
+        activation among ``Tanh``, ``ReLU`` and ``Identity``; ``None`` otherwise.
+        Such a module's ``parameters_to_vector`` is exactly the ``mlp_network``
+        parameter vector (weights row-major, then biases, layer by layer).
+    """
+    layers = list(module) if isinstance(module, torch.nn.Sequential) else [module]
+    linears = [m for m in layers[0::2] if isinstance(m, torch.nn.Linear) and m.bias is not None]
+    kinds = {_FAST_ACTIVATIONS.get(type(m), "") for m in layers[1::2]}
+    if len(layers) % 2 == 0 or len(linears) != len(layers[0::2]) or "" in kinds or len(kinds) > 1:
+        return None
+    if any(a.out_features != b.in_features for a, b in itertools.pairwise(linears)):
+        return None
+    hidden = tuple(int(m.out_features) for m in linears[:-1])
+    activation = kinds.pop() if kinds else "tanh"  # a single Linear has none
+    return int(linears[0].in_features), hidden, int(linears[-1].out_features), activation
+
+
+def _init_parameters(module: torch.nn.Module, rng: np.random.Generator) -> None:
+    """Initialize a default policy from ``rng`` (not torch's global generator).
+
+    A linear policy starts at zero, as CMA-ES does; hidden layers get weights
+    ``N(0, 1 / fan_in)`` so that their units differ, and zero biases.
+    """
+    linears = [m for m in module.modules() if isinstance(m, torch.nn.Linear)]
+    with torch.no_grad():
+        for k, layer in enumerate(linears):
+            is_output = k == len(linears) - 1
+            fan_out, fan_in = layer.weight.shape
+            w = np.zeros((fan_out, fan_in))
+            if not is_output:
+                w = rng.standard_normal((fan_out, fan_in)) / np.sqrt(fan_in)
+            layer.weight.copy_(torch.from_numpy(w))
+            layer.bias.zero_()
+
+
+def default_policy_module(
+    n_inputs: int, hidden: Sequence[int], n_outputs: int, hidden_activation: str = "tanh"
+) -> torch.nn.Module:
+    """A float64 ``Linear`` (no hidden layers) or ``nn.Sequential`` MLP, uninitialized."""
+    activation = {v: k for k, v in _FAST_ACTIVATIONS.items()}.get(hidden_activation)
+    if activation is None:
+        raise ValueError(
+            f"hidden_activation must be one of {sorted(_FAST_ACTIVATIONS.values())} for the "
+            f"torch policy, got {hidden_activation!r}"
+        )
+    sizes = [n_inputs, *hidden, n_outputs]
+    layers: list[torch.nn.Module] = []
+    for k in range(len(sizes) - 1):
+        # skip_init: initialized from the numpy generator instead of torch's global one.
+        layers.append(
+            torch.nn.utils.skip_init(torch.nn.Linear, sizes[k], sizes[k + 1], dtype=torch.float64)
+        )
+        if k < len(sizes) - 2:
+            layers.append(activation())
+    return layers[0] if len(layers) == 1 else torch.nn.Sequential(*layers)
+
+
+OptimizerFactory = Callable[[Iterator[torch.nn.Parameter]], torch.optim.Optimizer]
+
+
+class EvolutionStrategy(Searcher):
+    """Antithetic-sampling ES with centered ranks and a torch optimizer step.
+
+    Args:
+        n_inputs: policy inputs (the domain's ``n_inputs``).
+        n_outputs: policy outputs (the domain's ``n_outputs``).
+        rng: the only source of randomness (initial weights and perturbations).
+        population: candidates per generation: an even number >= 2 (antithetic
+            pairs); default the paper's 100.
+        sigma: perturbation scale, positive.
+        learning_rate: step size of the default Adam optimizer, positive.
+        hidden: hidden layer sizes of the default policy; ``()`` is linear.
+        hidden_activation: ``"tanh"``, ``"relu"`` or ``"identity"``.
+        module: a torch policy to use instead of the default one (its parameters
+            are the starting point; it is updated in place). Modules that
+            :func:`network_layout` recognises run on the compiled fast path.
+        optimizer: ``f(parameters) -> torch.optim.Optimizer``; default
+            ``torch.optim.Adam(parameters, lr=learning_rate)``.
+
+    Attributes:
+        perturbations: (K, d) ``sigma * eps`` of the asked generation; rows ``2k``
+            and ``2k + 1`` are exact negatives.
+        previous_theta: the centre the asked generation was sampled around.
+        utility: (K,) the last generation's centered ranks, in candidate order.
+        gradient: the last gradient estimate (of the fitness, to ascend).
+
+    Example::
+
+        searcher = EvolutionStrategy(domain.n_inputs, domain.n_outputs, rng, sigma=0.1)
+        record = run_online(searcher, make_allocator("softmax"), domain, 100, 10_000, seed=0)
+    """
+
+    def __init__(
+        self,
+        n_inputs: int,
+        n_outputs: int,
+        rng: np.random.Generator,
+        population: int = PAPER_POPULATION,
+        sigma: float = 0.1,
+        learning_rate: float = 0.05,
+        hidden: Sequence[int] = (),
+        hidden_activation: str = "tanh",
+        module: torch.nn.Module | None = None,
+        optimizer: OptimizerFactory | None = None,
+    ) -> None:
+        hidden = check_policy_shape(n_inputs, n_outputs, hidden)
+        if not isinstance(rng, np.random.Generator):
+            raise ValueError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+        if not isinstance(population, (int, np.integer)) or population < 2 or population % 2:
+            raise ValueError(
+                f"population must be an even integer >= 2 (antithetic pairs), got {population!r}"
+            )
+        if not np.isfinite(sigma) or sigma <= 0:
+            raise ValueError(f"sigma (the perturbation scale) must be positive, got {sigma!r}")
+        if not np.isfinite(learning_rate) or learning_rate <= 0:
+            raise ValueError(f"learning_rate must be positive, got {learning_rate!r}")
+        self.n_inputs, self.n_outputs = int(n_inputs), int(n_outputs)
+        self.population, self.sigma = int(population), float(sigma)
+        self.rng = rng
+        if module is None:
+            module = default_policy_module(n_inputs, hidden, n_outputs, hidden_activation)
+            _init_parameters(module, rng)
+        elif not isinstance(module, torch.nn.Module):
+            raise ValueError(f"module must be a torch.nn.Module, got {type(module).__name__}")
+        self.module = module
+        self.layout = network_layout(module)
+        if self.layout is not None:
+            n_in, _, n_out, _ = self.layout
+            if (n_in, n_out) != (self.n_inputs, self.n_outputs):
+                raise ValueError(
+                    f"the policy module maps {n_in} inputs to {n_out} outputs, but the "
+                    f"domain has {self.n_inputs} inputs and {self.n_outputs} outputs"
+                )
+        else:
+            TorchModulePolicy(module).check_io(self.n_inputs, self.n_outputs, "this searcher")
+        params = list(module.parameters())
+        self.optimizer = (
+            optimizer(iter(params))
+            if optimizer is not None
+            else torch.optim.Adam(params, lr=learning_rate)
+        )
+        self.theta = self._read_theta()
+        self.n_params = self.theta.shape[0]
+        self.previous_theta = self.theta.copy()
+        self.perturbations: np.ndarray | None = None
+        self.utility = np.zeros(self.population)
+        self.gradient = np.zeros(self.n_params)
+        self._candidates: list[np.ndarray] | None = None
+
+    def _read_theta(self) -> np.ndarray:
+        flat = torch.nn.utils.parameters_to_vector(self.module.parameters())
+        return flat.detach().cpu().numpy().astype(np.float64)
+
+    def ask(self) -> list[np.ndarray]:
+        """This generation's parameter vectors ``theta ± sigma * eps`` (pairs 2k, 2k + 1)."""
+        if self._candidates is None:
+            half = self.rng.standard_normal((self.population // 2, self.n_params))
+            noise = np.empty((self.population, self.n_params))
+            noise[0::2] = self.sigma * half
+            noise[1::2] = -noise[0::2]  # antithetic: exact negatives
+            self.previous_theta = self.theta.copy()
+            self.perturbations = noise
+            self._candidates = list(self.theta + noise)
+        return self._candidates
+
+    def tell(self, estimates: Estimates) -> None:
+        """Estimate the gradient from centered ranks and let the optimizer step.
+
+        Raises:
+            RuntimeError: if :meth:`ask` has not been called since the last tell.
+            ValueError: if the estimates do not cover exactly the asked candidates.
+        """
+        if self._candidates is None or self.perturbations is None:
+            raise RuntimeError("tell() needs a generation from ask() first")
+        k = self.population
+        if np.shape(estimates.mean) != (k,) or np.shape(estimates.count) != (k,):
+            raise ValueError(
+                f"tell() needs estimates for the {k} asked candidates, got means of shape "
+                f"{np.shape(estimates.mean)} and counts of shape {np.shape(estimates.count)}"
+            )
+        fitness = ranked_fitness(estimates.mean, estimates.count)
+        # Centered ranks in [-0.5, 0.5] (Salimans et al. 2017, section 2.2); ties, such as
+        # the unevaluated candidates, share their average rank.
+        self.utility = (scipy.stats.rankdata(fitness) - 1.0) / (k - 1) - 0.5
+        eps = self.perturbations / self.sigma
+        self.gradient = self.utility @ eps / (k * self.sigma)  # Salimans et al. 2017, Algorithm 1
+        self._apply_gradient(self.gradient)
+        self.theta = self._read_theta()
+        self._candidates = None
+        self.perturbations = None
+
+    def _apply_gradient(self, gradient: np.ndarray) -> None:
+        """Hand ``-gradient`` to the optimizer as the loss gradient (torch minimizes)."""
+        offset = 0
+        for p in self.module.parameters():
+            n = p.numel()
+            g = torch.from_numpy(-gradient[offset : offset + n]).reshape(p.shape)
+            p.grad = g.to(dtype=p.dtype, device=p.device)
+            offset += n
+        self.optimizer.step()
+        self.optimizer.zero_grad(set_to_none=True)
+
+    def policy(self, candidate: np.ndarray) -> Network | TorchModulePolicy:
+        """A compiled network when the module maps onto one, else a torch callable."""
+        if self.layout is not None:
+            n_in, hidden, n_out, activation = self.layout
+            return mlp_network(candidate, n_in, hidden, n_out, activation)
+        module = copy.deepcopy(self.module)
+        with torch.no_grad():
+            like = next(module.parameters())
+            flat = torch.as_tensor(candidate, dtype=like.dtype, device=like.device)
+            torch.nn.utils.vector_to_parameters(flat, module.parameters())
+        return TorchModulePolicy(module)
+
+    def info(self) -> dict[str, float]:
+        """The norms of the centre and of the last gradient estimate."""
+        return {
+            "theta_norm": float(np.linalg.norm(self.theta)),
+            "gradient_norm": float(np.linalg.norm(self.gradient)),
+        }
+
+    def champion_policy(self) -> Any:
+        """The policy of the current centre ``theta`` (often better than any candidate)."""
+        return self.policy(self.theta)
