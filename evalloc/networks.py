@@ -201,7 +201,11 @@ def _topological_order(
     return order
 
 
-@numba.njit(cache=True, inline="always")
+# error_model="numpy": division by zero gives inf instead of raising. The sigmoid's
+# divisor is never zero, and without the check numba would keep a raise path in the
+# forward pass that costs several times the pass itself (measured: 170 vs 36 ns for a
+# 20-3 network).
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def _activate(code: int, s: float) -> float:
     if code == SIGMOID:
         return 1.0 / (1.0 + np.exp(-SIGMOID_SLOPE * s))
@@ -212,7 +216,7 @@ def _activate(code: int, s: float) -> float:
     return s
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def forward_into(x, values, order, conn_ptr, sources, weights, bias, activation, outputs, out):
     """Compiled forward pass: fill ``out`` with the outputs for input ``x``.
 

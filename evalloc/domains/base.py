@@ -225,7 +225,7 @@ def run_episode(
             return total, steps
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def masked_argmax(values: np.ndarray, mask: np.ndarray) -> int:
     """Index of the largest of ``values`` where ``mask`` is set, as ``np.argmax`` picks it.
 

@@ -84,8 +84,8 @@ def age_range(age: int) -> int:
     return min(age // RANGE_WIDTH, N_RANGES - 1)
 
 
-_utility = numba.njit(cache=True)(utility)
-_age_range = numba.njit(cache=True)(age_range)
+_utility = numba.njit(cache=True, error_model="numpy")(utility)
+_age_range = numba.njit(cache=True, error_model="numpy")(age_range)
 
 # Utilities of every (type, age) an episode can reach (ages 0..199), for the VectorEnv.
 UTILITY_TABLE = np.array(
@@ -305,7 +305,7 @@ class ServerJobSchedulingVectorEnv(DomainVectorEnv):
 # waiting flag per arrival, and the 16 counts, updated as jobs leave and change range.
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _valid_types(types):
     for i in range(types.shape[0]):
         if types[i] < 0 or types[i] >= N_TYPES:
@@ -313,7 +313,7 @@ def _valid_types(types):
     return True
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _oldest_arrival_in_range(start, arrived, type_index, range_index, step):
     """The arrival t of ``type_index`` with age ``step - t - 1`` in range, oldest first."""
     last = min(step - 1 - RANGE_WIDTH * range_index, N_ARRIVALS - 1)
@@ -326,7 +326,7 @@ def _oldest_arrival_in_range(start, arrived, type_index, range_index, step):
     return -1  # not reached: the caller has checked the pair's count
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _run_schedule(start, masked, x, values, out, allowed, net_arrays):
     order, conn_ptr, sources, weights, bias, activation, outputs = net_arrays
     counts = np.zeros(N_PAIRS, dtype=np.int64)
@@ -404,7 +404,7 @@ def _run_schedule(start, masked, x, values, out, allowed, net_arrays):
     return total
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _episode_kernel(order, conn_ptr, sources, weights, bias, activation, outputs, start, masked):
     if not _valid_types(start):
         return np.nan, -1
@@ -416,7 +416,7 @@ def _episode_kernel(order, conn_ptr, sources, weights, bias, activation, outputs
     return _run_schedule(start, masked, x, values, out, allowed, net_arrays), EPISODE_STEPS
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _episodes_kernel(order, conn_ptr, sources, weights, bias, activation, outputs, starts, masked):
     net_arrays = (order, conn_ptr, sources, weights, bias, activation, outputs)
     x = np.empty(N_PAIRS)
@@ -430,7 +430,7 @@ def _episodes_kernel(order, conn_ptr, sources, weights, bias, activation, output
     return returns, np.full(n, EPISODE_STEPS, dtype=np.int64)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _act_batch_kernel(order, conn_ptr, sources, weights, bias, activation, outputs, counts, masked):
     x = np.empty(N_PAIRS)
     values = np.empty(bias.shape[0])

@@ -61,8 +61,8 @@ def region(x: float, low: float, high: float) -> int:
     return min(int((x - low) / (high - low) * N_REGIONS), N_REGIONS - 1)
 
 
-_physics_step = numba.njit(cache=True)(physics_step)
-_region = numba.njit(cache=True)(region)
+_physics_step = numba.njit(cache=True, error_model="numpy")(physics_step)
+_region = numba.njit(cache=True, error_model="numpy")(region)
 
 
 def draw_starts(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -194,7 +194,7 @@ class MountainCarVectorEnv(DomainVectorEnv):
         return np.stack([self.position, self.velocity], axis=1)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _advance_cars(position, velocity, steps, actions, mask, rewards, terminated, truncated):
     # An element-wise loop over the compiled physics rather than numpy array expressions:
     # np.cos on arrays may use SIMD code that differs from libm's cos in the last bit,
@@ -219,7 +219,7 @@ def _advance_cars(position, velocity, steps, actions, mask, rewards, terminated,
 # step into at most 100 per call.
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _cell_action(cell, table, x, values, out, all_outputs, net_arrays):
     action = table[cell]
     if action < 0:
@@ -233,7 +233,7 @@ def _cell_action(cell, table, x, values, out, all_outputs, net_arrays):
     return action
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _run_episode(p, v, table, x, values, out, all_outputs, net_arrays):
     steps = 0
     while True:
@@ -247,12 +247,12 @@ def _run_episode(p, v, table, x, values, out, all_outputs, net_arrays):
             return steps
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _valid_start(p, v):
     return P_MIN <= p < P_MAX and V_MIN <= v <= V_MAX
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _episode_kernel(order, conn_ptr, sources, weights, bias, activation, outputs, start):
     if not _valid_start(start[0], start[1]):
         return np.nan, -1
@@ -266,7 +266,7 @@ def _episode_kernel(order, conn_ptr, sources, weights, bias, activation, outputs
     return -float(steps), steps
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _episodes_kernel(order, conn_ptr, sources, weights, bias, activation, outputs, starts):
     net_arrays = (order, conn_ptr, sources, weights, bias, activation, outputs)
     table = np.full(N_REGIONS * N_REGIONS, -1, dtype=np.int64)  # shared: one network
@@ -286,7 +286,7 @@ def _episodes_kernel(order, conn_ptr, sources, weights, bias, activation, output
     return returns, lengths
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _act_batch_kernel(order, conn_ptr, sources, weights, bias, activation, outputs, observations):
     net_arrays = (order, conn_ptr, sources, weights, bias, activation, outputs)
     table = np.full(N_REGIONS * N_REGIONS, -1, dtype=np.int64)
