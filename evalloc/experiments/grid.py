@@ -298,10 +298,12 @@ def paper_protocol(
 
 
 # The embedded default of `evalloc reproduce`, chosen by measurement on the 2-core
-# machine (see /work/notes/issue6_results.md): the paper's protocol with fewer
-# generations, episodes per generation and runs.
+# machine: the paper's protocol with a fifth of the generations, a fifth of the episodes
+# per generation (20 per candidate instead of 100) and 5 runs per method, 40 runs of
+# 40,000 episodes, about 150 core-seconds. Mountain car then shows all of the paper's
+# on-line orderings with significance.
 REDUCED = {
-    "runs": 3,
+    "runs": 5,
     "generations": 20,
     "episodes_per_generation": 2000,
     "population": 100,

@@ -1,0 +1,151 @@
+"""The report: tables, t-tests and the paper's claims judged on known data."""
+
+import csv
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from evalloc.experiments.aggregate import collect
+from evalloc.experiments.config import RunConfig
+from evalloc.experiments.execute import RunResult
+from evalloc.experiments.grid import paper_params
+from evalloc.experiments.report import check_claims, write_report
+from evalloc.experiments.storage import find_runs, write_run
+
+EPISODES = 3000  # 3 generations of 1,000: the moving average has 2,001 points
+
+
+def write_method(results, domain, allocator, level, spread, champion, seeds=5):
+    """Runs whose returns are ``level + spread * noise`` (known means per run)."""
+    for seed in range(seeds):
+        config = RunConfig(
+            domain=domain,
+            searcher="neat",
+            allocator=allocator,
+            seed=seed,
+            population=10,
+            generations=3,
+            episodes_per_generation=1000,
+            champion_episodes=50,
+            allocator_params=paper_params(allocator, domain),
+        )
+        rng = np.random.default_rng([seed, len(allocator)])
+        returns = level + spread * rng.standard_normal(EPISODES)
+        result = RunResult(
+            config=config,
+            returns=returns,
+            choices=np.zeros(EPISODES, dtype=np.int32),
+            champion_returns=champion + rng.standard_normal(50),
+            generations=[{"generation": g} for g in range(3)],
+            champion=None,
+            wall_seconds=1.0,
+        )
+        write_run(result, results / config.folder_name)
+
+
+@pytest.fixture
+def paper_like(tmp_path):
+    """Measurements shaped like the paper's findings in both domains."""
+    for allocator, level in (("uniform", -400), ("egreedy", -200), ("softmax", -110), ("ie", -110)):
+        write_method(tmp_path, "mountain-car", allocator, level, 30.0, -52.0)
+    for allocator, level, champion in (
+        ("uniform", -9000, -10_100.0),
+        ("egreedy", -8000, -11_100.0),
+        ("softmax", -7000, -10_100.0),
+        ("ie", -7001, -10_100.0),
+    ):
+        write_method(tmp_path, "scheduling", allocator, level, 300.0, champion)
+    return tmp_path
+
+
+def test_collect_groups_runs_into_methods_with_curves(paper_like):
+    runs, rejected = find_runs(paper_like)
+    methods = collect(runs, points=100)
+    assert list(methods) == ["mountain-car", "scheduling"] and rejected == []
+    labels = [m.label for m in methods["mountain-car"]]
+    assert labels == ["uniform", "egreedy", "softmax", "ie"]
+    m = methods["mountain-car"][0]
+    assert m.n_runs == 5 and m.moving.shape == (5, 100) and m.cumulative.shape == (5, 100)
+    assert m.moving_x[0] == 1000 and m.moving_x[-1] == EPISODES
+    assert m.cumulative_x[-1] == EPISODES
+    first = next(r for r in runs if r.config == m.configs[0])
+    returns = first.returns()
+    assert m.cumulative[0, -1] == pytest.approx(returns.sum())
+    assert m.moving[0, 0] == pytest.approx(returns[:1000].mean())
+    assert m.online[0] == pytest.approx(returns.mean())
+
+
+def test_claims_hold_on_paper_like_data(paper_like):
+    claims = check_claims(collect(find_runs(paper_like)[0], points=10))
+    assert claims and all(c.status == "held" for c in claims), [
+        (c.text, c.evidence) for c in claims if c.status != "held"
+    ]
+
+
+def test_claims_that_fail_are_said_plainly(tmp_path):
+    # egreedy best on-line, champions far from the paper's.
+    for allocator, level in (("uniform", -400), ("egreedy", -100), ("softmax", -300), ("ie", -150)):
+        write_method(tmp_path, "mountain-car", allocator, level, 30.0, -80.0)
+    claims = {c.text: c for c in check_claims(collect(find_runs(tmp_path)[0], points=10))}
+    beat = claims["Softmax and interval estimation accrue more reward than ε-greedy (Figs. 4, 5)"]
+    assert beat.status == "did not hold"
+    alike = claims["Softmax and interval estimation do not differ significantly on-line"]
+    assert alike.status == "did not hold"
+    assert (
+        claims["The final champions of all four methods score about -52"].status == "did not hold"
+    )
+    assert (
+        claims[
+            "All three on-line methods (ε-greedy, softmax, interval estimation) accrue more "
+            "reward per episode than off-line NEAT (uniform) (Figs. 4, 5)"
+        ].status
+        == "held"
+    )
+
+
+def test_missing_methods_are_not_tested(tmp_path):
+    write_method(tmp_path, "mountain-car", "softmax", -100, 10.0, -52.0)
+    write_method(tmp_path, "mountain-car", "ie", -100, 10.0, -52.0)
+    statuses = {c.text: c.status for c in check_claims(collect(find_runs(tmp_path)[0], points=10))}
+    assert statuses["Softmax and interval estimation do not differ significantly on-line"] in (
+        "held",
+        "did not hold",
+    )
+    assert "not tested" in statuses.values()
+
+
+def test_write_report_puts_numbers_beside_the_papers(paper_like, tmp_path_factory):
+    report = write_report(paper_like)
+    text = report.path.read_text()
+    assert report.path == paper_like / "report" / "report.md"
+    assert len(report.figures) == 4 and all(f.stat().st_size > 1000 for f in report.figures)
+    for figure in report.figures:
+        assert f"figures/{figure.name}" in text
+    assert "≈ -52" in text and "≈ -10,100" in text and "≈ -11,100" in text
+    assert "Pairwise t-tests" in text and "**held**" in text
+    # The t-test p-value in the table is scipy's.
+    methods = report.methods["scheduling"]
+    p = stats.ttest_ind(methods[0].online, methods[1].online).pvalue
+    assert f"{p:.3g}" in text or p < 1e-300
+    with open(paper_like / "report" / "runs.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 40 and {"online_mean_return", "champion_mean_return"} <= set(rows[0])
+    # A second report of the same folder ignores the first one's files.
+    again = write_report(paper_like)
+    assert again.path.read_text() == text
+
+
+def test_damaged_runs_are_left_out_and_listed(paper_like):
+    victim = sorted(p for p in paper_like.iterdir() if p.is_dir())[0]
+    (victim / "returns.npy").write_bytes(b"\x93NUMPY")
+    report = write_report(paper_like)
+    assert [folder for folder, _ in report.rejected] == [victim]
+    assert "Run folders left out" in report.path.read_text()
+
+
+def test_report_of_an_empty_or_missing_folder_is_a_value_error(tmp_path):
+    with pytest.raises(ValueError, match="no finished runs"):
+        write_report(tmp_path)
+    with pytest.raises(ValueError, match="not a folder"):
+        write_report(tmp_path / "nowhere")
