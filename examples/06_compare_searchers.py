@@ -1,0 +1,127 @@
+"""NEAT, CMA-ES and the ES, each with the paper's four allocators, on both domains.
+
+The paper's future work (Whiteson and Stone 2006, section 6): do the allocators that
+help NEAT on-line help other policy-search methods too? For every domain x searcher x
+allocator this runs the on-line loop several times and prints the on-line average
+reward per episode and the final champion's score over further episodes, each with a
+95% confidence interval over runs (Student's t), and the paired difference from
+uniform allocation (run r of every allocator shares its seed: the same initial search
+state and the same episode draws, so the differences are paired).
+
+Allocator settings are the paper's: epsilon = 0.25, tau = 50 (mountain car) / 500
+(scheduling), alpha = 20. Searcher settings are in SEARCHER_PARAMS.
+
+Run (the defaults are the paper's protocol, hours on two cores; go smaller first):
+    python examples/06_compare_searchers.py --generations 30 --episodes-per-generation 2000 \
+        --population 50 --runs 5 --domains mountain-car --searchers cma es --workers 2
+"""
+
+import argparse
+import itertools
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+from scipy import stats
+
+from evalloc.allocators import make_allocator
+from evalloc.domains import get_domain
+from evalloc.experiments.execute import single_threaded
+from evalloc.loop import run_online
+from evalloc.searchers import make_searcher
+
+ALLOCATORS = ("uniform", "egreedy", "softmax", "ie")
+SEARCHER_PARAMS = {  # found by short tuning runs; see /work/notes/issue5_results.md
+    ("neat", "mountain-car"): {},
+    ("neat", "scheduling"): {},
+    ("cma", "mountain-car"): {"sigma0": 1.0},
+    ("cma", "scheduling"): {"sigma0": 1.0},
+    ("es", "mountain-car"): {"sigma": 0.5, "learning_rate": 0.3},
+    ("es", "scheduling"): {"sigma": 0.5, "learning_rate": 0.2},
+}
+
+
+def allocator_params(name, domain):
+    tau = 50.0 if domain == "mountain-car" else 500.0
+    return {"egreedy": {"epsilon": 0.25}, "softmax": {"tau": tau}, "ie": {"alpha": 20.0}}.get(
+        name, {}
+    )
+
+
+def one_run(task):
+    """One run of the on-line loop; returns its two metrics."""
+    domain_name, searcher_name, allocator_name, run, args = task
+    domain = get_domain(domain_name)
+    rng = np.random.default_rng([args.seed, run, 1])  # the same for every allocator
+    params = SEARCHER_PARAMS[searcher_name, domain_name]
+    searcher = make_searcher(searcher_name, domain, args.population, rng, **params)
+    allocator = make_allocator(allocator_name, **allocator_params(allocator_name, domain_name))
+    with single_threaded():  # one BLAS thread per run: parallelism is across runs
+        record = run_online(
+            searcher,
+            allocator,
+            domain,
+            args.generations,
+            args.episodes_per_generation,
+            seed=args.seed * 1000 + run,
+            champion_episodes=args.champion_episodes,
+        )
+    return task[:4], record.online_mean_return, record.champion_mean_return
+
+
+def ci(x):
+    """Mean and the half-width of its 95% t confidence interval."""
+    x = np.asarray(x, dtype=float)
+    if x.size < 2:
+        return x.mean(), float("nan")
+    return x.mean(), stats.t.ppf(0.975, x.size - 1) * x.std(ddof=1) / np.sqrt(x.size)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--generations", type=int, default=100)
+    parser.add_argument("--episodes-per-generation", type=int, default=10_000)
+    parser.add_argument("--population", type=int, default=100)
+    parser.add_argument("--runs", type=int, default=25)
+    parser.add_argument("--champion-episodes", type=int, default=1000)
+    parser.add_argument("--domains", nargs="+", default=["mountain-car", "scheduling"])
+    parser.add_argument("--searchers", nargs="+", default=["neat", "cma", "es"])
+    parser.add_argument("--allocators", nargs="+", default=list(ALLOCATORS))
+    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+
+    tasks = [
+        (d, s, a, r, args)
+        for d, s, a, r in itertools.product(
+            args.domains, args.searchers, args.allocators, range(args.runs)
+        )
+    ]
+    began = time.perf_counter()
+    with ProcessPoolExecutor(args.workers) as pool:
+        results = {key: (online, champ) for key, online, champ in pool.map(one_run, tasks)}
+
+    print(
+        f"{args.generations} generations x {args.episodes_per_generation} episodes, population "
+        f"{args.population}, {args.runs} runs; mean +- 95% CI half-width over runs"
+    )
+    header = f"{'domain':<13} {'searcher':<8} {'allocator':<9} {'on-line reward':>18} "
+    print(header + f"{'vs uniform (paired)':>22} {'champion':>18}")
+    for d, s in itertools.product(args.domains, args.searchers):
+        has_base = "uniform" in args.allocators
+        base = [results[d, s, "uniform", r][0] for r in range(args.runs)] if has_base else []
+        for a in args.allocators:
+            online = [results[d, s, a, r][0] for r in range(args.runs)]
+            champion = [results[d, s, a, r][1] for r in range(args.runs)]
+            (m, h), (cm, ch) = ci(online), ci(champion)
+            gain = ""
+            if has_base and a != "uniform":
+                gain = "{:+.1f} +- {:.1f}".format(*ci(np.subtract(online, base)))
+            print(
+                f"{d:<13} {s:<8} {a:<9} {m:>9.1f} +- {h:<6.1f} {gain:>22} {cm:>9.1f} +- {ch:<6.1f}"
+            )
+    print(f"wall time {time.perf_counter() - began:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
