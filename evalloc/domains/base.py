@@ -37,6 +37,9 @@ class Domain(ABC):
             (``gymnasium.make_vec``).
         n_inputs: network inputs the domain's encoding produces.
         n_outputs: network outputs the domain reads, one per action.
+        start_shape: shape of one row of :meth:`draw_starts` (one episode's draw).
+        start_dtype: dtype of the draws.
+        start_description: what a valid draw is, in words, for error messages.
 
     Example:
         >>> import numpy as np
@@ -52,9 +55,9 @@ class Domain(ABC):
     env_id: str
     n_inputs: int
     n_outputs: int
-    start_shape: tuple[int, ...]  # one row of draw_starts
+    start_shape: tuple[int, ...]
     start_dtype: type[np.generic]
-    start_description: str  # what a valid start is, for error messages
+    start_description: str
 
     def __init__(self) -> None:
         # The last network that passed check_network: the on-line loop calls episode()
@@ -175,7 +178,7 @@ class Domain(ABC):
         The same decisions as :meth:`act` row by row, computed in compiled code.
         """
         self.check_network(net)
-        return self._act_batch(net, np.ascontiguousarray(observations))
+        return self._act_batch(net, observations)
 
     @abstractmethod
     def _act_batch(self, net: Network, observations: np.ndarray) -> np.ndarray: ...

@@ -326,6 +326,38 @@ def _oldest_arrival_in_range(start, arrived, type_index, range_index, step):
     return -1  # not reached: the caller has checked the pair's count
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _network_action(
+    counts,
+    masked,
+    x,
+    values,
+    out,
+    allowed,
+    order,
+    conn_ptr,
+    sources,
+    weights,
+    bias,
+    activation,
+    outputs,
+):
+    """:meth:`ServerJobScheduling.act` in compiled code, for the 16 counts.
+
+    ``x``, ``values``, ``out`` and ``allowed`` are scratch space. Inlined, and the
+    arrays come one by one rather than in tuples: this runs every step.
+    """
+    for i in range(N_PAIRS):
+        x[i] = counts[i] / INPUT_SCALE
+        allowed[i] = counts[i] > 0 or not masked
+    forward_into(x, values, order, conn_ptr, sources, weights, bias, activation, outputs, out)
+    action = masked_argmax(out, allowed)
+    if action < 0:  # an empty queue (a final observation): any pair will do
+        allowed[:] = True
+        action = masked_argmax(out, allowed)
+    return action
+
+
 @numba.njit(cache=True, error_model="numpy")
 def _run_schedule(start, masked, x, values, out, allowed, net_arrays):
     order, conn_ptr, sources, weights, bias, activation, outputs = net_arrays
@@ -348,17 +380,23 @@ def _run_schedule(start, masked, x, values, out, allowed, net_arrays):
         fill[start[j]] += 1
     arrived = np.zeros(N_ARRIVALS, dtype=np.bool_)  # waiting flag of each arrival
     first_arrival = 0  # no arrival before this one is still waiting
-    if not masked:
-        allowed[:] = True
     total = 0.0
     for step in range(EPISODE_STEPS):
-        for i in range(N_PAIRS):
-            x[i] = counts[i] / INPUT_SCALE
-        forward_into(x, values, order, conn_ptr, sources, weights, bias, activation, outputs, out)
-        if masked:
-            for i in range(N_PAIRS):
-                allowed[i] = counts[i] > 0
-        action = masked_argmax(out, allowed)
+        action = _network_action(
+            counts,
+            masked,
+            x,
+            values,
+            out,
+            allowed,
+            order,
+            conn_ptr,
+            sources,
+            weights,
+            bias,
+            activation,
+            outputs,
+        )
         k = action // N_RANGES
         r = action % N_RANGES
         if counts[action] > 0:
@@ -435,19 +473,24 @@ def _act_batch_kernel(order, conn_ptr, sources, weights, bias, activation, outpu
     x = np.empty(N_PAIRS)
     values = np.empty(bias.shape[0])
     out = np.empty(outputs.shape[0])
-    allowed = np.ones(N_PAIRS, dtype=np.bool_)
-    everything = np.ones(N_PAIRS, dtype=np.bool_)
+    allowed = np.empty(N_PAIRS, dtype=np.bool_)
     actions = np.empty(counts.shape[0], dtype=np.int64)
     for e in range(counts.shape[0]):
-        for i in range(N_PAIRS):
-            x[i] = counts[e, i] / INPUT_SCALE
-            if masked:
-                allowed[i] = counts[e, i] > 0
-        forward_into(x, values, order, conn_ptr, sources, weights, bias, activation, outputs, out)
-        action = masked_argmax(out, allowed)
-        if action < 0:  # an empty queue (a final observation): any pair will do
-            action = masked_argmax(out, everything)
-        actions[e] = action
+        actions[e] = _network_action(
+            counts[e],
+            masked,
+            x,
+            values,
+            out,
+            allowed,
+            order,
+            conn_ptr,
+            sources,
+            weights,
+            bias,
+            activation,
+            outputs,
+        )
     return actions
 
 

@@ -220,7 +220,21 @@ def _advance_cars(position, velocity, steps, actions, mask, rewards, terminated,
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _cell_action(cell, table, x, values, out, all_outputs, net_arrays):
+def _scratch(bias, outputs):
+    """Buffers of one kernel call: the action per cell (-1 until computed), and the
+    forward pass's input, node values, outputs and an all-true output mask."""
+    return (
+        np.full(N_REGIONS * N_REGIONS, -1, dtype=np.int64),
+        np.empty(N_INPUTS),
+        np.empty(bias.shape[0]),
+        np.empty(outputs.shape[0]),
+        np.ones(outputs.shape[0], dtype=np.bool_),
+    )
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _cell_action(cell, net_arrays, scratch):
+    table, x, values, out, all_outputs = scratch
     action = table[cell]
     if action < 0:
         x[:] = 0.0
@@ -234,13 +248,19 @@ def _cell_action(cell, table, x, values, out, all_outputs, net_arrays):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _run_episode(p, v, table, x, values, out, all_outputs, net_arrays):
+def _cell(p, v):
+    return _region(p, P_MIN, P_MAX) * N_REGIONS + _region(v, V_MIN, V_MAX)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _run_episode(p, v, net_arrays, scratch):
+    table = scratch[0]
     steps = 0
     while True:
-        cell = _region(p, P_MIN, P_MAX) * N_REGIONS + _region(v, V_MIN, V_MAX)
+        cell = _cell(p, v)
         action = table[cell]
         if action < 0:
-            action = _cell_action(cell, table, x, values, out, all_outputs, net_arrays)
+            action = _cell_action(cell, net_arrays, scratch)
         p, v = _physics_step(p, v, float(action - 1))
         steps += 1
         if p >= P_MAX or steps >= MAX_STEPS:
@@ -248,58 +268,35 @@ def _run_episode(p, v, table, x, values, out, all_outputs, net_arrays):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _valid_start(p, v):
-    return P_MIN <= p < P_MAX and V_MIN <= v <= V_MAX
-
-
-@numba.njit(cache=True, error_model="numpy")
 def _episode_kernel(order, conn_ptr, sources, weights, bias, activation, outputs, start):
-    if not _valid_start(start[0], start[1]):
+    p, v = start[0], start[1]
+    if not (P_MIN <= p < P_MAX and V_MIN <= v <= V_MAX):
         return np.nan, -1
     net_arrays = (order, conn_ptr, sources, weights, bias, activation, outputs)
-    table = np.full(N_REGIONS * N_REGIONS, -1, dtype=np.int64)
-    x = np.empty(N_INPUTS)
-    values = np.empty(bias.shape[0])
-    out = np.empty(outputs.shape[0])
-    all_outputs = np.ones(outputs.shape[0], dtype=np.bool_)
-    steps = _run_episode(start[0], start[1], table, x, values, out, all_outputs, net_arrays)
+    steps = _run_episode(p, v, net_arrays, _scratch(bias, outputs))
     return -float(steps), steps
 
 
 @numba.njit(cache=True, error_model="numpy")
 def _episodes_kernel(order, conn_ptr, sources, weights, bias, activation, outputs, starts):
     net_arrays = (order, conn_ptr, sources, weights, bias, activation, outputs)
-    table = np.full(N_REGIONS * N_REGIONS, -1, dtype=np.int64)  # shared: one network
-    x = np.empty(N_INPUTS)
-    values = np.empty(bias.shape[0])
-    out = np.empty(outputs.shape[0])
-    all_outputs = np.ones(outputs.shape[0], dtype=np.bool_)
-    n = starts.shape[0]
-    returns = np.empty(n)
-    lengths = np.empty(n, dtype=np.int64)
-    for e in range(n):
-        steps = _run_episode(
-            starts[e, 0], starts[e, 1], table, x, values, out, all_outputs, net_arrays
-        )
-        returns[e] = -float(steps)
-        lengths[e] = steps
+    scratch = _scratch(bias, outputs)  # one network: the episodes share its action table
+    returns = np.empty(starts.shape[0])
+    lengths = np.empty(starts.shape[0], dtype=np.int64)
+    for e in range(starts.shape[0]):
+        lengths[e] = _run_episode(starts[e, 0], starts[e, 1], net_arrays, scratch)
+        returns[e] = -float(lengths[e])
     return returns, lengths
 
 
 @numba.njit(cache=True, error_model="numpy")
 def _act_batch_kernel(order, conn_ptr, sources, weights, bias, activation, outputs, observations):
     net_arrays = (order, conn_ptr, sources, weights, bias, activation, outputs)
-    table = np.full(N_REGIONS * N_REGIONS, -1, dtype=np.int64)
-    x = np.empty(N_INPUTS)
-    values = np.empty(bias.shape[0])
-    out = np.empty(outputs.shape[0])
-    all_outputs = np.ones(outputs.shape[0], dtype=np.bool_)
+    scratch = _scratch(bias, outputs)
     actions = np.empty(observations.shape[0], dtype=np.int64)
     for i in range(observations.shape[0]):
-        cell = _region(observations[i, 0], P_MIN, P_MAX) * N_REGIONS + _region(
-            observations[i, 1], V_MIN, V_MAX
-        )
-        actions[i] = _cell_action(cell, table, x, values, out, all_outputs, net_arrays)
+        cell = _cell(observations[i, 0], observations[i, 1])
+        actions[i] = _cell_action(cell, net_arrays, scratch)
     return actions
 
 
@@ -354,7 +351,7 @@ class MountainCar(Domain):
         return int(np.argmax(net.forward(self.encode(obs))))
 
     def _act_batch(self, net: Network, observations: np.ndarray) -> np.ndarray:
-        observations = np.asarray(observations, dtype=np.float64)
+        observations = np.ascontiguousarray(observations, dtype=np.float64)
         if observations.ndim != 2 or observations.shape[1] != 2:
             raise ValueError(
                 f"observations must have shape (num_envs, 2), got {observations.shape}"
