@@ -1,0 +1,243 @@
+"""A correlated Gaussian posterior over the population's fitness, kept by a Kalman filter.
+
+Candidates of one generation are relatives: NEAT's children share genes, CMA-ES's
+samples share a distribution. With a prior covariance from a kernel on genome or
+parameter distance (:func:`evalloc.priors.kernel_correlation`), an episode of one
+candidate informs its relatives. The belief is the Gaussian posterior of the fitness
+vector ``x`` (K,), prior ``N(m, P)``; each episode of candidate i is a scalar
+measurement ``z = e_i^T x + noise``, ``noise ~ N(0, R)``. The posterior after any
+set of episodes is the closed-form Gaussian (the Kalman update; Kalman 1960, and
+Rasmussen and Williams 2006, Eq. 2.19 for the same posterior as GP regression)::
+
+    S = H P H^T + R,   K = P H^T S^-1,   m' = m + K (z - H m),   P' = (I - K H) P
+
+implemented with filterpy's ``KalmanFilter.update`` (state: the fitness vector; no
+prediction step, fitness does not move within a generation). A batch of episodes is
+one update: the episodes of candidate i since the last update are summarised by their
+mean with noise variance ``R / n_i`` (their sufficient statistic), so ``update_every``
+episodes cost one O(K^3) update instead of ``update_every`` of them.
+
+Noise and prior scale are empirical: ``R`` is the generation's pooled within-candidate
+variance (:func:`evalloc.priors.shared_noise_std`), and candidates without a prior of
+their own get, after the warm-up, the mean of the evaluated candidates' means as prior
+mean and their spread as prior std (the correlation is kept). When the pooled variance
+has moved by more than 25% since the filter was built, it is rebuilt from the prior
+and all episodes (one update), so the posterior stays the closed form for the current
+noise estimate.
+
+Selection: the online knowledge gradient (Ryzhov, Powell and Frazier, Operations
+Research 60(1), 2012; see :mod:`evalloc.allocators.knowledge_gradient`) on the
+posterior marginals ``N(mu_i, v_i)``: ``st_i^2 = v_i^2 / (v_i + R)``. The value of
+information is computed per candidate (the correlated KG of Frazier, Powell and
+Dayanik 2009 would also count what an episode tells about relatives; the posterior
+itself does). With an identity correlation this is the independent-normal KG with an
+empirical-Bayes prior.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from filterpy.kalman import KalmanFilter
+
+from evalloc.allocators.base import Prior, real_parameter
+from evalloc.allocators.knowledge_gradient import kg_argmax_gaussian
+from evalloc.priors import PriorAwareAllocator, check_psd, shared_noise_std
+
+_REBUILD_RATIO = 1.25  # rebuild when the pooled variance moved by more than this factor
+
+
+class KalmanKnowledgeGradient(PriorAwareAllocator):
+    """Online KG on a correlated Gaussian posterior kept by filterpy's Kalman filter.
+
+    Give the correlation through a :class:`evalloc.priors.CorrelatedPrior` (a plain
+    :class:`~evalloc.allocators.base.Prior` or none means independent candidates).
+
+    Every candidate without a prior (or not ruled out by one; see
+    :class:`~evalloc.priors.PriorAwareAllocator`) is evaluated once first, in index
+    order; then the filter is built and each episode goes to
+    ``argmax mu_i + H nu_i`` (online KG, ``H = budget - spent - pending - 1``).
+
+    Pending picks (and episodes not yet in the filter): counted as measurements of
+    their candidate in ``st_i`` (``1 / v_i`` grows by ``n / R``), means unchanged.
+
+    Args:
+        update_every: episodes per filter update (>= 1). 1 updates after every
+            episode; larger batches cut the O(K^3) cost per episode by that factor
+            at the price of selecting on a slightly stale posterior.
+        noise_std: fixed measurement noise standard deviation (> 0), or ``None`` for
+            the pooled within-candidate standard deviation.
+        skip_z: prior interval width for skipping first episodes; ``None`` never skips.
+        psd_tol: tolerance for the prior covariance's negative eigenvalues (relative).
+    """
+
+    name = "kalman"
+
+    def __init__(
+        self,
+        update_every: int = 10,
+        noise_std: float | None = None,
+        skip_z: float | None = 2.0,
+        psd_tol: float = 1e-8,
+    ) -> None:
+        super().__init__(skip_z=skip_z)
+        if isinstance(update_every, bool) or not isinstance(update_every, (int, np.integer)):
+            raise ValueError(f"update_every must be an integer >= 1; got {update_every!r}")
+        if update_every < 1:
+            raise ValueError(f"update_every must be an integer >= 1; got {update_every}")
+        self.update_every = int(update_every)
+        if noise_std is not None:
+            v = real_parameter(noise_std, "noise_std")
+            if not (v > 0 and math.isfinite(v)):
+                raise ValueError(f"noise_std must be finite and > 0, or None (pooled); got {v}")
+            noise_std = v
+        self.noise_std = noise_std
+        t = real_parameter(psd_tol, "psd_tol")
+        if not t >= 0:
+            raise ValueError(f"psd_tol must be >= 0; got {t}")
+        self.psd_tol = t
+
+    # ---------------------------------------------------------------- lifecycle
+    def _on_start(self, prior: Prior | None) -> None:
+        super()._on_start(prior)
+        k = self._stats.n_candidates
+        corr = getattr(prior, "corr", None)
+        self._corr = np.eye(k) if corr is None else np.asarray(corr, dtype=np.float64)
+        check_psd(self._corr, "the prior correlation", self.psd_tol)
+        known = getattr(prior, "known", None)
+        if prior is None:
+            known = np.zeros(k, bool)
+        elif known is None:
+            known = np.ones(k, bool)
+        self._known = known
+        self._kf: KalmanFilter | None = None
+        self._buf_sum = np.zeros(k)
+        self._buf_n = np.zeros(k)
+        self._n_buf = 0
+        self._mu = np.zeros(k)
+        self._var = np.ones(k)
+        self._r_built = math.nan
+        self._eligible = np.ones(k, dtype=np.bool_)
+
+    def _on_observe(self, i: int, x: float) -> None:
+        if self._kf is None:
+            return  # not built yet: the running statistics hold everything
+        self._buf_sum[i] += x
+        self._buf_n[i] += 1.0
+        self._n_buf += 1
+        if self._n_buf >= self.update_every:
+            self._flush()
+
+    def _choose_by_rule(self, rng: np.random.Generator) -> int:
+        if self._kf is None:
+            self._build()
+        s = self._stats
+        r = self._noise_var()
+        unseen = self._buf_n + s.pending  # measurements the posterior does not hold yet
+        v = 1.0 / (1.0 / self._var + unseen / r)
+        st = np.sqrt(v * v / (v + r))
+        horizon = float(max(s.budget - s.spent - s.n_pending - 1, 0))
+        return int(kg_argmax_gaussian(self._mu, st, self._eligible, horizon))
+
+    # ---------------------------------------------------------------- posterior
+    def posterior(self) -> tuple[np.ndarray, np.ndarray]:
+        """The Gaussian posterior of the fitness vector, with every episode in it.
+
+        Builds the filter if needed and applies buffered episodes first.
+
+        Returns:
+            ``(mean (K,), covariance (K, K))``, copies.
+        """
+        if self._kf is None:
+            self._build()
+        elif self._n_buf:
+            self._flush()
+        assert self._kf is not None
+        return self._kf.x[:, 0].copy(), self._kf.P.copy()
+
+    def prior_moments(self) -> tuple[np.ndarray, np.ndarray]:
+        """The prior ``(m (K,), P (K, K))`` the filter starts from (empirical Bayes
+        filled in for candidates without a prior of their own)."""
+        s = self.stats
+        seen = s.count > 0
+        if seen.any():
+            fill_mean = float(np.mean(s.mean[seen]))
+            fill_std = float(np.std(s.mean[seen], ddof=1)) if seen.sum() > 1 else 0.0
+        else:
+            fill_mean, fill_std = 0.0, 0.0
+        r = self._noise_var()
+        if fill_std <= 0.0:
+            fill_std = math.sqrt(r)
+        prior = self._prior
+        mean = np.where(self._known, prior.mean if prior is not None else 0.0, fill_mean)
+        std = np.where(self._known, prior.std if prior is not None else 0.0, fill_std)
+        std = np.maximum(std, 1e-9 * fill_std + 1e-300)  # a certain prior stays invertible
+        cov = std[:, None] * self._corr * std[None, :]
+        check_psd(cov, "the prior covariance", self.psd_tol)
+        return mean, cov
+
+    def _noise_var(self) -> float:
+        if self.noise_std is not None:
+            return self.noise_std**2
+        sigma = shared_noise_std(self._stats)
+        if sigma > 0.0:
+            return sigma * sigma
+        # No spread yet: a tiny positive noise keeps the filter defined.
+        return 1e-12 * (1.0 + float(np.max(np.abs(self._stats.mean)))) ** 2
+
+    def _build(self) -> None:
+        """A fresh filter from the prior, with every episode so far as one update."""
+        s = self._stats
+        k = s.n_candidates
+        mean, cov = self.prior_moments()
+        kf = KalmanFilter(dim_x=k, dim_z=1)
+        kf.x = mean.reshape(k, 1).copy()
+        kf.P = cov.copy()
+        r = self._noise_var()
+        seen = np.flatnonzero(s.count > 0)
+        if seen.size:
+            _grouped_update(kf, seen, s.mean[seen], r / s.count[seen])
+        self._kf = kf
+        self._r_built = r
+        self._buf_sum[:] = 0.0
+        self._buf_n[:] = 0.0
+        self._n_buf = 0
+        self._cache()
+
+    def _flush(self) -> None:
+        r = self._noise_var()
+        if self.noise_std is None and not (
+            1.0 / _REBUILD_RATIO <= r / self._r_built <= _REBUILD_RATIO
+        ):
+            self._build()  # the noise estimate moved: redo from the prior
+            return
+        assert self._kf is not None
+        arms = np.flatnonzero(self._buf_n)
+        n = self._buf_n[arms]
+        _grouped_update(self._kf, arms, self._buf_sum[arms] / n, r / n)
+        self._buf_sum[arms] = 0.0
+        self._buf_n[arms] = 0.0
+        self._n_buf = 0
+        self._cache()
+
+    def _cache(self) -> None:
+        assert self._kf is not None
+        self._mu = np.ascontiguousarray(self._kf.x[:, 0])
+        self._var = np.maximum(np.diag(self._kf.P).copy(), 1e-300)
+
+    def __repr__(self) -> str:
+        return (
+            f"KalmanKnowledgeGradient(update_every={self.update_every}, "
+            f"noise_std={self.noise_std}, skip_z={self.skip_z})"
+        )
+
+
+def _grouped_update(
+    kf: KalmanFilter, arms: np.ndarray, means: np.ndarray, noise_var: np.ndarray
+) -> None:
+    """One Kalman update with a measurement of each of ``arms`` (their episode means,
+    noise variances ``noise_var``): ``H`` selects those entries of the state."""
+    h = np.zeros((arms.shape[0], kf.dim_x))
+    h[np.arange(arms.shape[0]), arms] = 1.0
+    kf.update(means.reshape(-1, 1), R=np.diag(noise_var), H=h)

@@ -1,0 +1,214 @@
+"""The online knowledge gradient: one-step look-ahead for cumulative reward.
+
+Ryzhov, Powell and Frazier, "The knowledge gradient algorithm for a general class of
+online learning problems", Operations Research 60(1):180-195, 2012. With Gaussian
+beliefs ``N(mu_i, s_i^2)`` about each arm's mean and a finite horizon, the online KG
+policy plays
+
+    argmax_i  mu_i + H * nu_i                                   (online KG decision)
+
+where H is the number of decisions left after this one and nu_i the off-line
+knowledge-gradient value of one more measurement of arm i (Frazier, Powell and Dayanik
+2008, Eq. 5 there):
+
+    nu_i = st_i * f(-|mu_i - max_{j != i} mu_j| / st_i),   f(z) = z Phi(z) + phi(z)
+
+``st_i^2 = s_i^2 - s_i'^2`` the reduction of the posterior variance one measurement
+brings. The horizon comes from the known per-generation budget, so exploration is worth
+more early in a generation and nothing at its end.
+
+Unknown variance. The paper assumes a known measurement noise sigma. Here sigma is the
+generation's pooled within-candidate standard deviation
+(:func:`evalloc.priors.shared_noise_std`, as interval estimation uses) and the belief
+about arm i after n_i episodes is the non-informative posterior ``N(xbar_i,
+sigma^2 / n_i)``, so ``st_i = sigma / sqrt(n_i (n_i + 1))``. Every quantity then scales
+with the rewards: an affine change ``a r + b`` (a > 0) leaves the choices unchanged.
+A :class:`~evalloc.allocators.base.Prior` adds ``sigma^2 / prior_std^2`` pseudo-episodes.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from scipy.stats import norm
+
+from evalloc.allocators.base import Prior
+from evalloc.priors import PriorAwareAllocator, shared_noise_std
+
+_SQRT2 = math.sqrt(2.0)
+_INV_SQRT2PI = 1.0 / math.sqrt(2.0 * math.pi)
+
+
+class KnowledgeGradient(PriorAwareAllocator):
+    """Online knowledge gradient (Ryzhov, Powell and Frazier 2012) with the pooled std.
+
+    Every candidate (or every one a prior does not rule out) is evaluated once first,
+    in index order; then each episode goes to ``argmax mu_i + H nu_i`` with
+    ``H = budget - spent - pending - 1``. Ties go to the lowest index. No parameter.
+
+    Pending picks: counted in ``n_i`` for ``st_i`` (as if observed, the mean unchanged),
+    and in the horizon, so a batch spreads over the candidates whose next episode is
+    worth most.
+
+    Args:
+        skip_z: prior interval width for skipping first episodes; ``None`` never skips.
+    """
+
+    name = "kg"
+
+    def __init__(self, skip_z: float | None = 2.0) -> None:
+        super().__init__(skip_z=skip_z)
+
+    def _on_start(self, prior: Prior | None) -> None:
+        super()._on_start(prior)
+        k = self._stats.n_candidates
+        self._mu = np.empty(k)  # scratch for the kernel
+        self._n = np.empty(k)
+
+    def _choose_by_rule(self, rng: np.random.Generator) -> int:
+        s = self._stats
+        return int(
+            _kg_argmax(
+                s.mean,
+                s.count,
+                s.pending,
+                self._prior_mean,
+                self._prior_precision,
+                shared_noise_std(s),
+                float(max(s.budget - s.spent - s.n_pending - 1, 0)),
+                self._mu,
+                self._n,
+            )
+        )
+
+    def indices(self) -> np.ndarray:
+        """``mu_i + H nu_i`` in plain numpy (scipy's normal), the readable reference.
+
+        Returns:
+            (K,) float64; -inf for candidates with neither a return nor a prior.
+        """
+        s = self.stats
+        sigma = shared_noise_std(s)
+        n0 = self._prior_precision * sigma**2
+        eligible = (s.count > 0) | (n0 > 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            mu = (n0 * self._prior_mean + s.count * s.mean) / (n0 + s.count)
+            n = n0 + s.count + s.pending
+            st = sigma / np.sqrt(n * (n + 1.0))
+        mu = np.where(eligible, mu, -np.inf)
+        order = np.argsort(-mu, kind="stable")
+        best_other = np.full(s.n_candidates, mu[order[0]])
+        best_other[order[0]] = mu[order[1]] if s.n_candidates > 1 else -np.inf
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = -np.abs(mu - best_other) / st
+            nu = np.where(st > 0, st * (z * norm.cdf(z) + norm.pdf(z)), 0.0)
+        horizon = max(s.budget - s.spent - s.n_pending - 1, 0)
+        nu = np.where(np.isfinite(nu), nu, 0.0)
+        return np.where(eligible, mu + horizon * nu, -np.inf)
+
+    def __repr__(self) -> str:
+        return f"KnowledgeGradient(skip_z={self.skip_z})"
+
+
+@numba.njit(cache=True, inline="always")
+def kg_f(z: float) -> float:
+    """``f(z) = z Phi(z) + phi(z)`` for ``z <= 0``, without cancellation in the tail.
+
+    For ``z < -15`` the difference of two nearly equal terms is replaced by the
+    asymptotic series of ``1 - x R(x)`` (R the Mills ratio, Abramowitz and Stegun
+    26.2.12): ``f(-x) = phi(x) (1/x^2 - 3/x^4 + 15/x^6 - 105/x^8 + 945/x^10)``,
+    relative error below 1e-9 there; above it the direct form loses under 3 digits.
+    """
+    x = -z
+    phi = _INV_SQRT2PI * math.exp(-0.5 * x * x)
+    if x < 15.0:
+        return phi - x * 0.5 * math.erfc(x / _SQRT2)
+    r = 1.0 / (x * x)
+    return phi * r * (1.0 - r * (3.0 - r * (15.0 - r * (105.0 - 945.0 * r))))
+
+
+@numba.njit(cache=True)
+def kg_value(mu: float, best_other: float, st: float) -> float:
+    """The off-line KG value ``st f(-|mu - best_other| / st)``; 0 when ``st == 0``."""
+    if st <= 0.0:
+        return 0.0
+    return st * kg_f(-abs(mu - best_other) / st)
+
+
+@numba.njit(cache=True)
+def kg_argmax_gaussian(mu: np.ndarray, st: np.ndarray, eligible: np.ndarray, horizon: float) -> int:
+    """argmax over eligible i of ``mu_i + horizon * kg_value`` (ties: lowest index)."""
+    k = mu.shape[0]
+    first = -np.inf
+    second = -np.inf
+    arg_first = -1
+    for i in range(k):
+        if eligible[i]:
+            m = mu[i]
+            if m > first:
+                second = first
+                first = m
+                arg_first = i
+            elif m > second:
+                second = m
+    best = -1
+    best_index = -np.inf
+    for i in range(k):
+        if not eligible[i]:
+            continue
+        other = second if i == arg_first else first
+        index = mu[i] + horizon * kg_value(mu[i], other, st[i])
+        if index > best_index:
+            best = i
+            best_index = index
+    return best
+
+
+@numba.njit(cache=True)
+def _kg_argmax(
+    mean: np.ndarray,
+    count: np.ndarray,
+    pending: np.ndarray,
+    prior_mean: np.ndarray,
+    prior_precision: np.ndarray,
+    sigma: float,
+    horizon: float,
+    mu: np.ndarray,
+    n: np.ndarray,
+) -> int:
+    """Posterior means and effective counts into ``mu``/``n``, then the online KG rule."""
+    k = mean.shape[0]
+    s2 = sigma * sigma
+    first = -np.inf
+    second = -np.inf
+    arg_first = -1
+    for i in range(k):
+        n_obs = count[i]
+        n0 = prior_precision[i] * s2
+        if n_obs == 0 and n0 <= 0.0:
+            n[i] = -1.0  # not eligible
+            continue
+        m = (n0 * prior_mean[i] + n_obs * mean[i]) / (n0 + n_obs)
+        mu[i] = m
+        n[i] = n0 + n_obs + pending[i]
+        if m > first:
+            second = first
+            first = m
+            arg_first = i
+        elif m > second:
+            second = m
+    best = -1
+    best_index = -np.inf
+    for i in range(k):
+        ni = n[i]
+        if ni < 0.0:
+            continue
+        st = sigma / math.sqrt(ni * (ni + 1.0))
+        other = second if i == arg_first else first
+        index = mu[i] + horizon * kg_value(mu[i], other, st)  # online KG decision
+        if index > best_index:
+            best = i
+            best_index = index
+    return best

@@ -1,0 +1,236 @@
+"""MOSS, scaled by the observed spread: a horizon-aware index that needs no tuning to
+the reward scale.
+
+MOSS ("Minimax Optimal Strategy in the Stochastic case"; Audibert and Bubeck,
+"Minimax policies for adversarial and stochastic bandits", COLT 2009; in the form of
+Lattimore and Szepesvari, *Bandit Algorithms*, 2020, Algorithm 8 / Eq. 9.1) plays the
+arm with the highest
+
+    mean_i + sigma * sqrt(c * max(0, log(e / (K n_i))) / n_i)                 (Eq. 9.1)
+
+where e is the horizon (here the generation's known budget), K the number of arms,
+n_i the episodes of arm i and sigma the noise scale. The theory is for 1-subgaussian
+rewards with c = 4; here sigma is the generation's pooled within-candidate standard
+deviation (:func:`evalloc.priors.shared_noise_std`, the same as interval estimation
+uses), so an affine change of the rewards ``a r + b`` (a > 0) scales every index by
+``a`` and shifts it by ``b``, and the choices do not change. Nothing is tuned to a
+domain's reward scale. Once an arm has ``e / K`` episodes its bonus is zero: MOSS
+explores only as much as the horizon can repay.
+
+:class:`AdaUCB` refines the confidence level with the other arms' counts (Lattimore,
+"Refining the confidence level for optimistic bandit strategies", JMLR 19, 2018,
+Ada-UCB): ``log(e / (K n_i))`` becomes ``log(e / H_i)`` with
+``H_i = sum_j min(n_i, sqrt(n_i n_j))``. With equal counts the two agree; once the
+generation concentrates on a few candidates (the usual case: the best of 100 takes
+most of 10,000 episodes) the contenders keep a small bonus where MOSS's has vanished,
+so they are told apart instead of being settled by a coin flip.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from evalloc.allocators.base import Prior, real_parameter
+from evalloc.priors import PriorAwareAllocator, shared_noise_std
+
+
+class MOSS(PriorAwareAllocator):
+    """Sigma-scaled MOSS index (Eq. 9.1) with the generation's budget as horizon.
+
+    Every candidate (all of them, or those a prior does not rule out; see
+    :class:`~evalloc.priors.PriorAwareAllocator`) is evaluated once first, in index
+    order. Then each episode goes to the highest index; ties to the lowest index.
+
+    A prior enters as pseudo-episodes (``sigma^2 / prior_std^2`` of them at the prior
+    mean), so ``mean_i`` is the posterior mean and ``n_i`` the effective count.
+
+    Pending picks: counted in ``n_i`` (the bonus shrinks as if they had been observed,
+    the mean unchanged), so a batch spreads over the most promising candidates.
+
+    Args:
+        c: exploration constant, > 0 (4 is the theory's; default 1, a fixed choice
+            for every domain and simulation, see the module docstring).
+        skip_z: prior interval width for skipping first episodes; ``None`` never skips.
+    """
+
+    name = "moss"
+
+    def __init__(self, c: float = 1.0, skip_z: float | None = 2.0) -> None:
+        super().__init__(skip_z=skip_z)
+        v = real_parameter(c, "c")
+        if not (v > 0 and math.isfinite(v)):
+            raise ValueError(
+                f"c is MOSS's exploration constant and must be finite and > 0; got {v}"
+            )
+        self.c = v
+
+    def _choose_by_rule(self, rng: np.random.Generator) -> int:
+        s = self._stats
+        return int(
+            _moss_argmax(
+                s.mean,
+                s.count,
+                s.pending,
+                self._prior_mean,
+                self._prior_precision,
+                shared_noise_std(s),
+                self.c,
+                float(s.budget),
+            )
+        )
+
+    def indices(self) -> np.ndarray:
+        """The index of Eq. 9.1 in plain numpy, the readable reference for the kernel.
+
+        Returns:
+            (K,) float64; -inf for candidates with neither a return nor a prior.
+        """
+        s = self.stats
+        sigma = shared_noise_std(s)
+        n0 = self._prior_precision * sigma**2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            mu = (n0 * self._prior_mean + s.count * s.mean) / (n0 + s.count)
+            n = n0 + s.count + s.pending
+            bonus = sigma * np.sqrt(
+                self.c * np.maximum(0.0, np.log(s.budget / (s.n_candidates * n))) / n
+            )  # Eq. (9.1)
+        eligible = (s.count > 0) | (n0 > 0)
+        return np.where(eligible, mu + bonus, -np.inf)
+
+    def __repr__(self) -> str:
+        return f"MOSS(c={self.c}, skip_z={self.skip_z})"
+
+
+@numba.njit(cache=True)
+def _moss_argmax(
+    mean: np.ndarray,
+    count: np.ndarray,
+    pending: np.ndarray,
+    prior_mean: np.ndarray,
+    prior_precision: np.ndarray,
+    sigma: float,
+    c: float,
+    horizon: float,
+) -> int:
+    """argmax of Eq. 9.1 over candidates with a return or a prior."""
+    k = mean.shape[0]
+    s2 = sigma * sigma
+    best = -1
+    best_index = -np.inf
+    for i in range(k):
+        n_obs = count[i]
+        n0 = prior_precision[i] * s2
+        if n_obs == 0 and n0 <= 0.0:
+            continue
+        mu = (n0 * prior_mean[i] + n_obs * mean[i]) / (n0 + n_obs)
+        n = n0 + n_obs + pending[i]
+        index = mu + sigma * math.sqrt(c * max(0.0, math.log(horizon / (k * n))) / n)  # Eq. (9.1)
+        if index > best_index:
+            best = i
+            best_index = index
+    return best
+
+
+class AdaUCB(MOSS):
+    """Sigma-scaled Ada-UCB (Lattimore 2018): MOSS with ``H_i`` for ``K n_i``.
+
+    Index ``mean_i + sigma * sqrt(c * max(0, log(e / H_i)) / n_i)``,
+    ``H_i = sum_j min(n_i, sqrt(n_i n_j))`` over candidates with a return or a prior
+    (effective counts: episodes, pending picks and prior pseudo-episodes). Everything
+    else (warm-up, priors, pending picks, scale-freeness) is as in :class:`MOSS`.
+
+    Args:
+        c: exploration constant, > 0 (default 0.35: at one episode the bonus of 100
+            candidates with 10,000 episodes is 1.27 sigma, interval estimation's at
+            alpha = 20; one value for every domain and simulation).
+        skip_z: prior interval width for skipping first episodes; ``None`` never skips.
+    """
+
+    name = "ada-ucb"
+
+    def __init__(self, c: float = 0.35, skip_z: float | None = 2.0) -> None:
+        super().__init__(c=c, skip_z=skip_z)
+
+    def _on_start(self, prior: Prior | None) -> None:
+        super()._on_start(prior)
+        self._n = np.empty(self._stats.n_candidates)  # scratch for the kernel
+
+    def _choose_by_rule(self, rng: np.random.Generator) -> int:
+        s = self._stats
+        return int(
+            _ada_argmax(
+                s.mean,
+                s.count,
+                s.pending,
+                self._prior_mean,
+                self._prior_precision,
+                shared_noise_std(s),
+                self.c,
+                float(s.budget),
+                self._n,
+            )
+        )
+
+    def indices(self) -> np.ndarray:
+        """The Ada-UCB index in plain numpy (O(K^2)), the readable reference.
+
+        Returns:
+            (K,) float64; -inf for candidates with neither a return nor a prior.
+        """
+        s = self.stats
+        sigma = shared_noise_std(s)
+        n0 = self._prior_precision * sigma**2
+        eligible = (s.count > 0) | (n0 > 0)
+        n = np.where(eligible, n0 + s.count + s.pending, 0.0)
+        h = np.minimum(n[:, None], np.sqrt(n[:, None] * n[None, :])).sum(axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            mu = (n0 * self._prior_mean + s.count * s.mean) / (n0 + s.count)
+            bonus = sigma * np.sqrt(self.c * np.maximum(0.0, np.log(s.budget / h)) / n)
+        return np.where(eligible, mu + bonus, -np.inf)
+
+    def __repr__(self) -> str:
+        return f"AdaUCB(c={self.c}, skip_z={self.skip_z})"
+
+
+@numba.njit(cache=True)
+def _ada_argmax(
+    mean: np.ndarray,
+    count: np.ndarray,
+    pending: np.ndarray,
+    prior_mean: np.ndarray,
+    prior_precision: np.ndarray,
+    sigma: float,
+    c: float,
+    horizon: float,
+    n: np.ndarray,
+) -> int:
+    """argmax of the Ada-UCB index; ``H_i`` in O(K log K) from sorted counts:
+    ``H_i = n_i #{j: n_j >= n_i} + sqrt(n_i) sum_{j: n_j < n_i} sqrt(n_j)``."""
+    k = mean.shape[0]
+    s2 = sigma * sigma
+    for i in range(k):
+        n0 = prior_precision[i] * s2
+        n[i] = n0 + count[i] + pending[i] if (count[i] > 0 or n0 > 0.0) else 0.0
+    ranked = np.sort(n)
+    root_prefix = np.zeros(k + 1)
+    for r in range(k):
+        root_prefix[r + 1] = root_prefix[r] + math.sqrt(ranked[r])
+    best = -1
+    best_index = -np.inf
+    for i in range(k):
+        ni = n[i]
+        if ni <= 0.0:
+            continue
+        r = np.searchsorted(ranked, ni)  # first rank with n_j >= n_i
+        h = ni * (k - r) + math.sqrt(ni) * root_prefix[r]
+        n_obs = count[i]
+        n0 = prior_precision[i] * s2
+        mu = (n0 * prior_mean[i] + n_obs * mean[i]) / (n0 + n_obs)
+        index = mu + sigma * math.sqrt(c * max(0.0, math.log(horizon / h)) / ni)
+        if index > best_index:
+            best = i
+            best_index = index
+    return best

@@ -1,0 +1,251 @@
+"""Thompson sampling with an unknown-variance Normal model (Normal-Gamma posterior).
+
+Thompson (1933) sampling plays each arm with the posterior probability that it is the
+best: draw one mean per arm from its posterior and play the largest. With Gaussian
+returns of unknown mean and variance the conjugate belief is Normal-Gamma (DeGroot,
+*Optimal Statistical Decisions*, 1970, Section 9.6; Murphy, "Conjugate Bayesian
+analysis of the Gaussian distribution", 2007, Eq. 86-89):
+
+    kappa_n = kappa_0 + n                                           (Eq. 86)
+    mu_n    = (kappa_0 mu_0 + n xbar) / kappa_n                     (Eq. 86)
+    alpha_n = alpha_0 + n / 2                                       (Eq. 88)
+    beta_n  = beta_0 + m2 / 2 + kappa_0 n (xbar - mu_0)^2 / (2 kappa_n)   (Eq. 89)
+
+and the mean's marginal posterior is Student-t with ``2 alpha_n`` degrees of freedom,
+location ``mu_n`` and scale ``sqrt(beta_n / (alpha_n kappa_n))`` (Eq. 97 there).
+
+The prior, and why it does not over-explore. With the usual vague priors (kappa_0,
+alpha_0 -> 0) an arm with one or two episodes has a t posterior with one or two degrees
+of freedom, so heavy-tailed that every weak arm keeps winning draws: TS over-explores
+(the choice of prior matters: Honda and Takemura, "Optimality of Thompson sampling for
+Gaussian bandits depends on priors", AISTATS 2014). Here the prior is empirical Bayes
+across the generation: the noise precision's prior is centred on the generation's
+pooled within-candidate variance with ``prior_dof`` pseudo-degrees of freedom
+(``alpha_0 = prior_dof / 2``, ``beta_0 = prior_dof * pooled_var / 2``), so a fresh arm's
+t has at least ``prior_dof`` degrees of freedom and the scale the other arms show,
+while an arm's own spread takes over as its episodes accumulate. The mean's prior is
+flat (``kappa_0 = 0``) unless a :class:`~evalloc.allocators.base.Prior` gives one
+(``mu_0 = prior.mean``, ``kappa_0 = pooled_var / prior.std^2``, the prior worth that
+many episodes). Everything is in units of the returns, so an affine change of the
+rewards leaves the choices unchanged for the same random numbers.
+
+Draws. Student-t variates come from Bailey's polar method (Bailey, "Polar generation
+of random variates with the t-distribution", Mathematics of Computation 62, 1994),
+fed by uniforms taken from the caller's generator in blocks: numpy's per-call
+``standard_t`` costs about 10 us for K = 100 and numba's unboxing of a Generator about
+as much, an order of magnitude above the per-episode budget.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from evalloc.allocators.base import Prior, real_parameter
+from evalloc.priors import PriorAwareAllocator, shared_noise_std
+
+_BLOCK = 64  # selects' worth of uniforms fetched from the generator at a time
+
+
+class ThompsonSampling(PriorAwareAllocator):
+    """Thompson sampling, Normal-Gamma posterior per candidate, empirical-Bayes prior.
+
+    Every candidate (or every one a prior does not rule out) is evaluated once first,
+    in index order; then each episode goes to the candidate with the largest draw from
+    its posterior of the mean (see the module docstring).
+
+    Pending picks: ignored by the posterior; every pick of a batch is an independent
+    posterior draw, which spreads a batch over the plausible best candidates in
+    proportion to their probability of being best.
+
+    Randomness: uniforms are taken from the ``rng`` given to :meth:`select` in blocks
+    of ``64 K``; the same sequence of calls with the same generator gives the same
+    picks.
+
+    Args:
+        prior_dof: pseudo-degrees of freedom of the noise prior, > 0 (default 4).
+        skip_z: prior interval width for skipping first episodes; ``None`` never skips.
+    """
+
+    name = "thompson"
+
+    def __init__(
+        self, prior_dof: float = 4.0, clip_c: float | None = 0.25, skip_z: float | None = 2.0
+    ) -> None:
+        super().__init__(skip_z=skip_z)
+        v = real_parameter(prior_dof, "prior_dof")
+        if not (v > 0 and math.isfinite(v)):
+            raise ValueError(
+                f"prior_dof is the noise prior's weight in degrees of freedom and must be "
+                f"finite and > 0; got {v}"
+            )
+        self.prior_dof = v
+        if clip_c is not None:
+            c = real_parameter(clip_c, "clip_c")
+            if not (c > 0 and math.isfinite(c)):
+                raise ValueError(f"clip_c must be finite and > 0, or None (no clipping); got {c}")
+            clip_c = c
+        self.clip_c = clip_c
+
+    def _on_start(self, prior: Prior | None) -> None:
+        super()._on_start(prior)
+        self._uniforms = np.zeros(0)
+        self._pos = 0
+
+    def _choose_by_rule(self, rng: np.random.Generator) -> int:
+        s = self._stats
+        var = shared_noise_std(s) ** 2
+        need = 4 * s.n_candidates + 64
+        while True:
+            if self._uniforms.shape[0] - self._pos < need:
+                rest = self._uniforms[self._pos :]
+                fresh = rng.random(_BLOCK * s.n_candidates + need)
+                self._uniforms = np.concatenate((rest, fresh))
+                self._pos = 0
+            arm, pos = _thompson_draw(
+                s.mean,
+                s.count,
+                s.m2,
+                self._prior_mean,
+                self._prior_precision,
+                var,
+                self.prior_dof,
+                -1.0 if self.clip_c is None else self.clip_c,
+                float(s.budget),
+                self._uniforms,
+                self._pos,
+            )
+            if arm >= 0:
+                self._pos = pos
+                return int(arm)
+            self._pos = self._uniforms.shape[0]  # ran dry (vanishingly rare): refill
+
+    def posterior(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The Normal-Gamma posterior parameters, Eq. 86-89, in plain numpy.
+
+        Returns:
+            ``(mu_n, kappa_n, alpha_n, beta_n)``, each (K,) float64, for the current
+            empirical-Bayes prior. Candidates with neither a return nor a prior have
+            ``kappa_n == 0``.
+        """
+        s = self.stats
+        var = shared_noise_std(s) ** 2
+        return normal_gamma_posterior(
+            s.count,
+            s.mean,
+            s.m2,
+            self._prior_mean,
+            self._prior_precision * var,
+            np.full(s.n_candidates, self.prior_dof / 2.0),
+            np.full(s.n_candidates, self.prior_dof * var / 2.0),
+        )
+
+    def __repr__(self) -> str:
+        return f"ThompsonSampling(prior_dof={self.prior_dof}, skip_z={self.skip_z})"
+
+
+def normal_gamma_posterior(
+    count: np.ndarray,
+    mean: np.ndarray,
+    m2: np.ndarray,
+    mu0: np.ndarray,
+    kappa0: np.ndarray,
+    alpha0: np.ndarray,
+    beta0: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Normal-Gamma posterior from sufficient statistics (count, mean, m2), Eq. 86-89.
+
+    Args:
+        count, mean, m2: (K,) per-arm episodes, sample mean, sum of squared deviations.
+        mu0, kappa0, alpha0, beta0: (K,) prior parameters (kappa0 may be 0: flat).
+
+    Returns:
+        ``(mu_n, kappa_n, alpha_n, beta_n)``.
+    """
+    n = np.asarray(count, dtype=np.float64)
+    kappa = kappa0 + n  # Eq. (86)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mu = np.where(kappa > 0, (kappa0 * mu0 + n * mean) / kappa, mu0)  # Eq. (86)
+        shrink = np.where(kappa > 0, kappa0 * n / kappa, 0.0)
+    alpha = alpha0 + n / 2.0  # Eq. (88)
+    beta = beta0 + m2 / 2.0 + shrink * (mean - mu0) ** 2 / 2.0  # Eq. (89)
+    return mu, kappa, alpha, beta
+
+
+def normal_gamma_update(
+    mu: float, kappa: float, alpha: float, beta: float, x: float
+) -> tuple[float, float, float, float]:
+    """One observation ``x`` into a Normal-Gamma belief (Eq. 86-89 with n = 1).
+
+    Sequential application equals :func:`normal_gamma_posterior` on the whole batch.
+    """
+    k1 = kappa + 1.0
+    return (
+        (kappa * mu + x) / k1,
+        k1,
+        alpha + 0.5,
+        beta + kappa * (x - mu) ** 2 / (2.0 * k1),
+    )
+
+
+@numba.njit(cache=True, inline="always")
+def _polar_t(u: np.ndarray, pos: int, dof: float) -> tuple[float, int]:
+    """A Student-t variate with ``dof`` degrees of freedom (Bailey 1994), from uniforms
+    ``u[pos:]``; returns the variate and the new position (NaN if ``u`` ran dry)."""
+    n = u.shape[0]
+    while pos + 1 < n:
+        a = 2.0 * u[pos] - 1.0
+        b = 2.0 * u[pos + 1] - 1.0
+        pos += 2
+        w = a * a + b * b
+        if 0.0 < w <= 1.0:
+            # t = a sqrt(dof (w^(-2/dof) - 1) / w); expm1 keeps large dof accurate
+            return a * math.sqrt(dof * math.expm1(-2.0 / dof * math.log(w)) / w), pos
+    return math.nan, pos
+
+
+@numba.njit(cache=True)
+def _thompson_draw(
+    mean: np.ndarray,
+    count: np.ndarray,
+    m2: np.ndarray,
+    prior_mean: np.ndarray,
+    prior_precision: np.ndarray,
+    noise_var: float,
+    prior_dof: float,
+    clip_c: float,
+    horizon: float,
+    u: np.ndarray,
+    pos: int,
+) -> tuple[int, int]:
+    """argmax of one posterior draw per eligible arm, each clipped at the arm's MOSS
+    index when ``clip_c > 0`` (MOTS); (-1, pos) if the uniforms ran out."""
+    k = mean.shape[0]
+    sigma = math.sqrt(noise_var)
+    alpha0 = 0.5 * prior_dof
+    beta0 = 0.5 * prior_dof * noise_var
+    best = -1
+    best_draw = -np.inf
+    for i in range(k):
+        n = float(count[i])
+        kappa0 = prior_precision[i] * noise_var
+        kappa = kappa0 + n  # Eq. (86)
+        if kappa <= 0.0:
+            continue
+        mu = (kappa0 * prior_mean[i] + n * mean[i]) / kappa  # Eq. (86)
+        alpha = alpha0 + 0.5 * n  # Eq. (88)
+        d = mean[i] - prior_mean[i]
+        beta = beta0 + 0.5 * m2[i] + 0.5 * kappa0 * n * d * d / kappa  # Eq. (89)
+        t, pos = _polar_t(u, pos, 2.0 * alpha)
+        if math.isnan(t):
+            return -1, pos
+        draw = mu + math.sqrt(beta / (alpha * kappa)) * t  # Student-t marginal, Eq. (97)
+        if clip_c > 0.0:  # MOTS: never more optimistic than the MOSS index
+            bonus = math.sqrt(clip_c * max(0.0, math.log(horizon / (k * kappa))) / kappa)
+            draw = min(draw, mu + sigma * bonus)
+        if draw > best_draw:
+            best = i
+            best_draw = draw
+    return best, pos

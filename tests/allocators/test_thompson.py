@@ -1,0 +1,132 @@
+"""Thompson sampling: Normal-Gamma updates, the t sampler, scale-freeness, batches."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from alloc_helpers import feed, scripted_run, small_population
+from scipy import stats
+
+from evalloc.allocators.base import Prior
+from evalloc.allocators.thompson import (
+    ThompsonSampling,
+    _polar_t,
+    normal_gamma_posterior,
+    normal_gamma_update,
+)
+
+
+def test_normal_gamma_sequential_updates_equal_the_batch_posterior():
+    rng = np.random.default_rng(0)
+    xs = rng.normal(3.0, 2.0, 25)
+    prior = (1.5, 0.7, 2.0, 3.0)  # mu0, kappa0, alpha0, beta0
+    belief = prior
+    for x in xs:
+        belief = normal_gamma_update(*belief, float(x))
+    batch = normal_gamma_posterior(
+        np.array([xs.size]),
+        np.array([xs.mean()]),
+        np.array([np.sum((xs - xs.mean()) ** 2)]),
+        *(np.array([p]) for p in prior),
+    )
+    np.testing.assert_allclose(belief, [b[0] for b in batch], rtol=1e-12)
+
+
+def test_normal_gamma_posterior_by_hand():
+    # two observations 1 and 3, prior mu0 = 0, kappa0 = 1, alpha0 = 1, beta0 = 1
+    mu, kappa, alpha, beta = normal_gamma_posterior(
+        np.array([2]), np.array([2.0]), np.array([2.0]), *(np.array([v]) for v in (0, 1, 1, 1))
+    )
+    assert (mu[0], kappa[0], alpha[0]) == pytest.approx((4.0 / 3.0, 3.0, 2.0))
+    assert beta[0] == pytest.approx(1.0 + 1.0 + 1.0 * 2.0 * 4.0 / (2.0 * 3.0))
+
+
+def test_posterior_uses_the_pooled_variance_as_empirical_bayes_prior():
+    alloc = ThompsonSampling(prior_dof=4.0)
+    feed(alloc, [[1.0, 3.0], [4.0], [0.0, 1.0, 2.0]], budget=60)
+    var = 4.0 / 3.0
+    mu, kappa, alpha, beta = alloc.posterior()
+    np.testing.assert_allclose(mu, [2.0, 4.0, 1.0])
+    np.testing.assert_allclose(kappa, [2.0, 1.0, 3.0])
+    np.testing.assert_allclose(alpha, [2.0 + 1.0, 2.0 + 0.5, 2.0 + 1.5])
+    np.testing.assert_allclose(beta, 2.0 * var + np.array([2.0, 0.0, 2.0]) / 2.0)
+
+
+@pytest.mark.parametrize("dof", [1.0, 3.0, 12.0, 500.0])
+def test_polar_sampler_draws_student_t(dof):
+    u = np.random.default_rng(int(dof)).random(60_000)
+    draws, pos = [], 0
+    while True:
+        t, pos = _polar_t(u, pos, dof)
+        if math.isnan(t):
+            break
+        draws.append(t)
+    assert len(draws) > 20_000
+    assert stats.kstest(draws, stats.t(dof).cdf).pvalue > 1e-3
+
+
+@pytest.mark.parametrize("a, b", [(3.0, -1000.0), (0.01, 7.0)])
+def test_affine_change_of_rewards_leaves_the_choices_unchanged(a, b):
+    pop = small_population(8)
+    plain = scripted_run(ThompsonSampling(), pop.rewards, 600, seed=4)
+    moved = scripted_run(ThompsonSampling(), a * pop.rewards + b, 600, seed=4)
+    np.testing.assert_array_equal(plain, moved)
+
+
+def test_same_generator_same_choices_and_different_seeds_differ():
+    pop = small_population(9)
+    a = scripted_run(ThompsonSampling(), pop.rewards, 600, seed=1)
+    b = scripted_run(ThompsonSampling(), pop.rewards, 600, seed=1)
+    c = scripted_run(ThompsonSampling(), pop.rewards, 600, seed=2)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_draws_are_never_above_the_moss_clip():
+    alloc = ThompsonSampling(prior_dof=1.0, clip_c=1.0)
+    feed(alloc, [[0.0, 10.0], [4.0, 6.0]], budget=8)  # arm 0: huge own spread
+    # pooled sd 5; MOSS bound of arm 0 = 5 + 5 sqrt(log(8 / 4) / 2) ~ 7.9 < 8, arm 1 the
+    # same bound: draws of arm 0 above it would otherwise win far more often.
+    picks = [alloc._choose_by_rule(np.random.default_rng(s)) for s in range(400)]
+    assert 0.3 < np.mean(np.array(picks) == 0) < 0.7
+
+
+def test_batch_draws_are_independent_and_ignore_pending():
+    pop = small_population(10)
+    alloc = ThompsonSampling()
+    scripted = scripted_run(alloc, pop.rewards, 300, seed=0)  # budget left: 0
+    assert scripted.shape == (300,)
+    alloc.start(pop.n_arms, 600)
+    rng = np.random.default_rng(1)
+    for i in range(pop.n_arms):
+        alloc.select(rng)
+        alloc.observe(i, float(pop.rewards[i, 0]))
+    batch = alloc.select_batch(64, rng)
+    # independent draws: the batch spreads over several plausible arms, with repeats
+    assert 1 < len(set(batch.tolist())) < 64
+
+
+def test_a_prior_sets_the_mean_prior():
+    alloc = ThompsonSampling(skip_z=None)
+    alloc.start(2, 20, prior=Prior(mean=np.array([10.0, 0.0]), std=np.array([1.0, 1.0])))
+    feed_returns = [[0.0, 2.0], [1.0, 1.0]]
+    s = alloc.stats
+    for i, xs in enumerate(feed_returns):
+        for x in xs:
+            s.pending[i] += 1
+            s.n_pending += 1
+            alloc.observe(i, x)
+    mu, kappa, _, _ = alloc.posterior()
+    # pooled variance 1: the prior is worth one episode
+    np.testing.assert_allclose(kappa, [3.0, 3.0])
+    np.testing.assert_allclose(mu, [(10.0 + 2.0) / 3.0, (0.0 + 2.0) / 3.0])
+
+
+@pytest.mark.parametrize(
+    "kwargs", [{"prior_dof": 0.0}, {"prior_dof": -1}, {"clip_c": 0.0}, {"clip_c": "x"}]
+)
+def test_invalid_hyperparameters_are_rejected(kwargs):
+    with pytest.raises(ValueError, match=next(iter(kwargs))):
+        ThompsonSampling(**kwargs)
