@@ -13,9 +13,11 @@ Paths, each driving the same network through the same episodes' draws:
 Policies: in mountain car a good one (``velocity_network``, about 52 steps per episode)
 and a random 20-3 linear network (many episodes hit the 2,500-step cap); in scheduling
 a fully connected 16-16 sigmoid network with random weights (NEAT's starting topology).
-Each figure is the best of ``--repeats`` timings of about ``--seconds`` each (the
-machine may be shared). Targets on one core: the kernel at least 100x the gymnasium
-loop, and at least 10 million steps per second in mountain car for a 20-3 network.
+Each figure is the best of ``--repeats`` timings of about ``--seconds`` each, in CPU
+time of this process (``time.process_time``): on a shared machine wall-clock time
+would count the other processes' turns too. Targets on one core: the kernel at least
+100x the gymnasium loop, and at least 10 million steps per second in mountain car for a
+20-3 network.
 
 Run:  python benchmarks/domain_throughput.py [--seconds 1.0] [--repeats 3]
 """
@@ -41,18 +43,18 @@ def best_rate(run: Callable[[int], int], n: int, seconds: float, repeats: int) -
     """Steps per second of ``run(n) -> steps``, ``n`` grown until a run takes ``seconds``."""
     run(max(1, n // 100))  # compile and warm up
     while True:
-        start = time.perf_counter()
+        start = time.process_time()
         steps = run(n)
-        elapsed = time.perf_counter() - start
+        elapsed = time.process_time() - start
         if elapsed >= seconds / 4:
             break
         n *= 2
     n = max(1, int(n * seconds / elapsed))
     rates = []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start = time.process_time()
         steps = run(n)
-        rates.append(steps / (time.perf_counter() - start))
+        rates.append(steps / (time.process_time() - start))
     return max(rates)
 
 
