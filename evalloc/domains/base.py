@@ -115,6 +115,20 @@ class Domain(ABC):
             )
         return np.ascontiguousarray(array, dtype=self.start_dtype)
 
+    def reset_start(self, rng: np.random.Generator, options: dict[str, Any] | None) -> np.ndarray:
+        """The draw an Env's ``reset`` uses: ``options["start"]``, checked, else one from ``rng``.
+
+        Raises:
+            ValueError: for another option, or a start that is not a valid draw.
+        """
+        options = dict(options or {})
+        start = options.pop("start", None)
+        if options:
+            raise ValueError(f"unknown reset options {sorted(options)}; allowed: 'start'")
+        if start is None:
+            return self.draw_starts(rng, 1)[0]
+        return self.check_starts(np.asarray(start)[None])[0]
+
     @abstractmethod
     def _valid_starts(self, starts: np.ndarray) -> np.ndarray:
         """Whether each row of ``starts`` (shape already checked) is a valid draw, ``(n,)`` bool."""

@@ -149,14 +149,7 @@ class ServerJobSchedulingEnv(gymnasium.Env[np.ndarray, np.int64]):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode; ``options={"start": types}`` fixes its 200 job types."""
         super().reset(seed=seed)
-        options = dict(options or {})
-        start = options.pop("start", None)
-        if options:
-            raise ValueError(f"unknown reset options {sorted(options)}; allowed: 'start'")
-        if start is None:
-            self.start = draw_starts(self.np_random, 1)[0]
-        else:
-            self.start = JOB_SCHEDULING.check_starts(np.asarray(start)[None])[0]
+        self.start = JOB_SCHEDULING.reset_start(self.np_random, options)
         self._types = [int(k) for k in self.start[:N_INITIAL]]
         self._ages = [0] * N_INITIAL
         self._steps = 0

@@ -113,14 +113,7 @@ class MountainCarEnv(gymnasium.Env[np.ndarray, np.int64]):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode; ``options={"start": (p, v)}`` fixes the start state."""
         super().reset(seed=seed)
-        options = dict(options or {})
-        start = options.pop("start", None)
-        if options:
-            raise ValueError(f"unknown reset options {sorted(options)}; allowed: 'start'")
-        if start is None:
-            self.start = draw_starts(self.np_random, 1)[0]
-        else:
-            self.start = MOUNTAIN_CAR.check_starts(np.asarray(start)[None])[0]
+        self.start = MOUNTAIN_CAR.reset_start(self.np_random, options)
         self._position, self._velocity = float(self.start[0]), float(self.start[1])
         self._steps = 0
         self._ended = False
