@@ -51,14 +51,15 @@ class MOSS(PriorAwareAllocator):
     the mean unchanged), so a batch spreads over the most promising candidates.
 
     Args:
-        c: exploration constant, > 0 (4 is the theory's; default 1, a fixed choice
-            for every domain and simulation, see the module docstring).
+        c: exploration constant, > 0. The theory's is 4 (for 1-subgaussian rewards);
+            the default 0.25 was chosen once on simulations (seeds 0-59 of the three
+            bandit families) and is used unchanged for every family and domain.
         skip_z: prior interval width for skipping first episodes; ``None`` never skips.
     """
 
     name = "moss"
 
-    def __init__(self, c: float = 1.0, skip_z: float | None = 2.0) -> None:
+    def __init__(self, c: float = 0.25, skip_z: float | None = 2.0) -> None:
         super().__init__(skip_z=skip_z)
         v = real_parameter(c, "c")
         if not (v > 0 and math.isfinite(v)):
@@ -143,15 +144,16 @@ class AdaUCB(MOSS):
     else (warm-up, priors, pending picks, scale-freeness) is as in :class:`MOSS`.
 
     Args:
-        c: exploration constant, > 0 (default 0.35: at one episode the bonus of 100
-            candidates with 10,000 episodes is 1.27 sigma, interval estimation's at
-            alpha = 20; one value for every domain and simulation).
+        c: exploration constant, > 0 (default 0.3, chosen once on simulations,
+            seeds 0-59 of the three bandit families, and used unchanged everywhere;
+            at one episode each of 100 candidates with 10,000 episodes the bonus is
+            then 1.18 sigma, close to interval estimation's 1.28 at alpha = 20).
         skip_z: prior interval width for skipping first episodes; ``None`` never skips.
     """
 
     name = "ada-ucb"
 
-    def __init__(self, c: float = 0.35, skip_z: float | None = 2.0) -> None:
+    def __init__(self, c: float = 0.3, skip_z: float | None = 2.0) -> None:
         super().__init__(c=c, skip_z=skip_z)
 
     def _on_start(self, prior: Prior | None) -> None:

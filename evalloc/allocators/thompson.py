@@ -29,6 +29,17 @@ flat (``kappa_0 = 0``) unless a :class:`~evalloc.allocators.base.Prior` gives on
 many episodes). Everything is in units of the returns, so an affine change of the
 rewards leaves the choices unchanged for the same random numbers.
 
+Truncation. With 100 candidates and 100 episodes each on average, even this prior
+leaves plain TS exploring far too much (on the bandit simulations it loses several
+times interval estimation's regret). As in MOTS (Jin, Xu, Shi, Xiao and Gu, "MOTS:
+Minimax optimal Thompson sampling", ICML 2021) every draw is clipped at a horizon-aware
+upper confidence index, ``min(draw_i, mu_i + sigma sqrt(c log+(e / H_i) / n_i))``: by
+default the Ada-UCB index (``H_i = sum_j min(n_i, sqrt(n_i n_j))``; Lattimore, JMLR
+2018; see :mod:`evalloc.allocators.moss`) with ``c = 0.25``, or MOSS's (``H_i = K
+n_i``). A draw is never more optimistic than the index, so weak candidates stop
+winning draws once the horizon cannot repay them, while the contenders keep being
+sampled in proportion to their chance of being best.
+
 Draws. Student-t variates come from Bailey's polar method (Bailey, "Polar generation
 of random variates with the t-distribution", Mathematics of Computation 62, 1994),
 fed by uniforms taken from the caller's generator in blocks: numpy's per-call
@@ -47,6 +58,8 @@ from evalloc.allocators.base import Prior, real_parameter
 from evalloc.priors import PriorAwareAllocator, shared_noise_std
 
 _BLOCK = 64  # selects' worth of uniforms fetched from the generator at a time
+CLIPS = ("ada", "moss", None)
+_CLIP_CODE = {None: 0, "moss": 1, "ada": 2}
 
 
 class ThompsonSampling(PriorAwareAllocator):
@@ -54,11 +67,12 @@ class ThompsonSampling(PriorAwareAllocator):
 
     Every candidate (or every one a prior does not rule out) is evaluated once first,
     in index order; then each episode goes to the candidate with the largest draw from
-    its posterior of the mean (see the module docstring).
+    its posterior of the mean, clipped at its index (see the module docstring).
 
     Pending picks: ignored by the posterior; every pick of a batch is an independent
     posterior draw, which spreads a batch over the plausible best candidates in
-    proportion to their probability of being best.
+    proportion to their probability of being best. The clip counts them as the index
+    rules do (the index narrows as if they had been observed).
 
     Randomness: uniforms are taken from the ``rng`` given to :meth:`select` in blocks
     of ``64 K``; the same sequence of calls with the same generator gives the same
@@ -66,13 +80,23 @@ class ThompsonSampling(PriorAwareAllocator):
 
     Args:
         prior_dof: pseudo-degrees of freedom of the noise prior, > 0 (default 4).
+        clip: ``"ada"`` (default), ``"moss"`` or ``None`` (plain TS): the index each
+            draw is clipped at.
+        clip_c: the clip index's constant ``c``, > 0 (default 0.25).
         skip_z: prior interval width for skipping first episodes; ``None`` never skips.
+
+    The defaults were chosen once, on simulations (seeds 0-59 of the three bandit
+    families), and are used unchanged for every family and domain.
     """
 
     name = "thompson"
 
     def __init__(
-        self, prior_dof: float = 4.0, clip_c: float | None = 0.25, skip_z: float | None = 2.0
+        self,
+        prior_dof: float = 4.0,
+        clip: str | None = "ada",
+        clip_c: float = 0.25,
+        skip_z: float | None = 2.0,
     ) -> None:
         super().__init__(skip_z=skip_z)
         v = real_parameter(prior_dof, "prior_dof")
@@ -82,17 +106,19 @@ class ThompsonSampling(PriorAwareAllocator):
                 f"finite and > 0; got {v}"
             )
         self.prior_dof = v
-        if clip_c is not None:
-            c = real_parameter(clip_c, "clip_c")
-            if not (c > 0 and math.isfinite(c)):
-                raise ValueError(f"clip_c must be finite and > 0, or None (no clipping); got {c}")
-            clip_c = c
-        self.clip_c = clip_c
+        if clip not in CLIPS:
+            raise ValueError(f"clip must be one of {CLIPS}; got {clip!r}")
+        self.clip = clip
+        c = real_parameter(clip_c, "clip_c")
+        if not (c > 0 and math.isfinite(c)):
+            raise ValueError(f"clip_c must be finite and > 0; got {c}")
+        self.clip_c = c
 
     def _on_start(self, prior: Prior | None) -> None:
         super()._on_start(prior)
         self._uniforms = np.zeros(0)
         self._pos = 0
+        self._n = np.empty(self._stats.n_candidates)  # scratch for the kernel
 
     def _choose_by_rule(self, rng: np.random.Generator) -> int:
         s = self._stats
@@ -108,14 +134,17 @@ class ThompsonSampling(PriorAwareAllocator):
                 s.mean,
                 s.count,
                 s.m2,
+                s.pending,
                 self._prior_mean,
                 self._prior_precision,
                 var,
                 self.prior_dof,
-                -1.0 if self.clip_c is None else self.clip_c,
+                _CLIP_CODE[self.clip],
+                self.clip_c,
                 float(s.budget),
                 self._uniforms,
                 self._pos,
+                self._n,
             )
             if arm >= 0:
                 self._pos = pos
@@ -143,7 +172,10 @@ class ThompsonSampling(PriorAwareAllocator):
         )
 
     def __repr__(self) -> str:
-        return f"ThompsonSampling(prior_dof={self.prior_dof}, skip_z={self.skip_z})"
+        return (
+            f"ThompsonSampling(prior_dof={self.prior_dof}, clip={self.clip!r}, "
+            f"clip_c={self.clip_c}, skip_z={self.skip_z})"
+        )
 
 
 def normal_gamma_posterior(
@@ -211,21 +243,32 @@ def _thompson_draw(
     mean: np.ndarray,
     count: np.ndarray,
     m2: np.ndarray,
+    pending: np.ndarray,
     prior_mean: np.ndarray,
     prior_precision: np.ndarray,
     noise_var: float,
     prior_dof: float,
+    clip: int,
     clip_c: float,
     horizon: float,
     u: np.ndarray,
     pos: int,
+    n_eff: np.ndarray,
 ) -> tuple[int, int]:
     """argmax of one posterior draw per eligible arm, each clipped at the arm's MOSS
-    index when ``clip_c > 0`` (MOTS); (-1, pos) if the uniforms ran out."""
+    (``clip == 1``) or Ada-UCB (``clip == 2``) index; (-1, pos) if the uniforms ran out."""
     k = mean.shape[0]
-    sigma = math.sqrt(noise_var)
     alpha0 = 0.5 * prior_dof
     beta0 = 0.5 * prior_dof * noise_var
+    sigma = math.sqrt(noise_var)
+    for i in range(k):  # effective counts for the clip: prior, episodes, pending
+        kappa0 = prior_precision[i] * noise_var
+        n_eff[i] = kappa0 + count[i] + pending[i] if kappa0 + count[i] > 0.0 else 0.0
+    ranked = np.sort(n_eff)
+    root_prefix = np.zeros(k + 1)
+    if clip == 2:
+        for r in range(k):
+            root_prefix[r + 1] = root_prefix[r] + math.sqrt(ranked[r])
     best = -1
     best_draw = -np.inf
     for i in range(k):
@@ -242,8 +285,14 @@ def _thompson_draw(
         if math.isnan(t):
             return -1, pos
         draw = mu + math.sqrt(beta / (alpha * kappa)) * t  # Student-t marginal, Eq. (97)
-        if clip_c > 0.0:  # MOTS: never more optimistic than the MOSS index
-            bonus = math.sqrt(clip_c * max(0.0, math.log(horizon / (k * kappa))) / kappa)
+        if clip > 0:  # MOTS: never more optimistic than the index
+            ni = n_eff[i]
+            if clip == 1:
+                h = k * ni  # MOSS
+            else:
+                r = np.searchsorted(ranked, ni)  # Ada-UCB: sum_j min(n_i, sqrt(n_i n_j))
+                h = ni * (k - r) + math.sqrt(ni) * root_prefix[r]
+            bonus = math.sqrt(clip_c * max(0.0, math.log(horizon / h)) / ni)
             draw = min(draw, mu + sigma * bonus)
         if draw > best_draw:
             best = i

@@ -54,6 +54,19 @@ def test_posterior_uses_the_pooled_variance_as_empirical_bayes_prior():
     np.testing.assert_allclose(beta, 2.0 * var + np.array([2.0, 0.0, 2.0]) / 2.0)
 
 
+def test_the_ada_clip_bounds_every_draw():
+    returns = [[-10.0, 10.0], [1.0] * 200]  # pooled sd 1; arm 0's own spread is huge
+    # Ada-UCB bound of arm 0: H = 2 + min(2, sqrt(400)) = 4, 0 + sqrt(0.25 log(300/4) / 2)
+    assert np.sqrt(0.25 * np.log(300 / 4) / 2) < 0.75  # < arm 1's mean, 1.0
+    clipped, plain = ThompsonSampling(clip="ada"), ThompsonSampling(clip=None)
+    feed(clipped, returns, budget=300)
+    feed(plain, returns, budget=300)
+    picks_clipped = [clipped._choose_by_rule(np.random.default_rng(s)) for s in range(300)]
+    picks_plain = [plain._choose_by_rule(np.random.default_rng(s)) for s in range(300)]
+    assert picks_clipped.count(0) == 0  # arm 1's draws stay within 1 +- 0.05
+    assert picks_plain.count(0) > 30  # unclipped, arm 0's heavy-tailed draws often win
+
+
 @pytest.mark.parametrize("dof", [1.0, 3.0, 12.0, 500.0])
 def test_polar_sampler_draws_student_t(dof):
     u = np.random.default_rng(int(dof)).random(60_000)
@@ -85,7 +98,7 @@ def test_same_generator_same_choices_and_different_seeds_differ():
 
 
 def test_draws_are_never_above_the_moss_clip():
-    alloc = ThompsonSampling(prior_dof=1.0, clip_c=1.0)
+    alloc = ThompsonSampling(prior_dof=1.0, clip="moss", clip_c=1.0)
     feed(alloc, [[0.0, 10.0], [4.0, 6.0]], budget=8)  # arm 0: huge own spread
     # pooled sd 5; MOSS bound of arm 0 = 5 + 5 sqrt(log(8 / 4) / 2) ~ 7.9 < 8, arm 1 the
     # same bound: draws of arm 0 above it would otherwise win far more often.
@@ -125,7 +138,8 @@ def test_a_prior_sets_the_mean_prior():
 
 
 @pytest.mark.parametrize(
-    "kwargs", [{"prior_dof": 0.0}, {"prior_dof": -1}, {"clip_c": 0.0}, {"clip_c": "x"}]
+    "kwargs",
+    [{"prior_dof": 0.0}, {"prior_dof": -1}, {"clip_c": 0.0}, {"clip_c": "x"}, {"clip": "ucb"}],
 )
 def test_invalid_hyperparameters_are_rejected(kwargs):
     with pytest.raises(ValueError, match=next(iter(kwargs))):
