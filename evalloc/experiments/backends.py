@@ -24,6 +24,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import queue as queue_module
+import signal
 import threading
 import time
 from abc import ABC, abstractmethod
@@ -97,9 +98,12 @@ _progress_queue: Any = None  # set in each worker by _init_worker
 
 
 def _init_worker(progress_queue: Any, driver_pid: int) -> None:
-    """Worker start-up: keep the progress queue, and die with the driver."""
+    """Worker start-up: keep the progress queue, leave Ctrl-C to the driver, die with it."""
     global _progress_queue
     _progress_queue = progress_queue
+    # Ctrl-C reaches the whole process group; the driver stops the pool itself, and
+    # workers interrupted on their own would only print tracebacks.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     def watch() -> None:
         # A SIGKILLed driver cannot stop its pool; without this, orphaned workers would
@@ -204,10 +208,10 @@ class ProcessBackend(Backend):
 
 def _stop_pool(pool: ProcessPoolExecutor) -> None:
     """Cancel queued runs and end the running ones now (their results are unwanted)."""
-    pool.shutdown(wait=False, cancel_futures=True)
     # The executor has no public way to stop running tasks; its process table is the
-    # only handle on them.
-    processes = list(getattr(pool, "_processes", {}).values())
+    # only handle on them (taken before shutdown, which may clear it).
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
     for process in processes:
         if process.is_alive():
             process.terminate()

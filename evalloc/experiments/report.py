@@ -458,7 +458,9 @@ def _markdown(
         f"Results: `{results}`, {n_runs} verified runs, {episodes:,} on-line episodes, "
         f"{core_seconds / 3600:.2f} core-hours of runs in total. "
         f"Protocol: {'; '.join(protocols)}; final champions scored over "
-        f"{methods[next(iter(methods))][0].configs[0].champion_episodes:,} further episodes.",
+        f"{methods[next(iter(methods))][0].configs[0].champion_episodes:,} further episodes. "
+        "The paper's protocol: population 100, 100 generations x 10,000 episodes, 25 runs "
+        "per method, champions over 1,000 episodes.",
         "",
         "On-line reward per episode is each run's mean return over all its episodes (the "
         "end point of Figure 5 divided by the number of episodes); intervals are 95% "

@@ -8,11 +8,13 @@ from evalloc.experiments.grid import Component, Grid
 TIMING_KEYS = ("wall_seconds", "generation_wall_seconds")
 
 
-def small_grid(seeds=(0, 1), generations=2, episodes_per_generation=40) -> Grid:
+def small_grid(
+    seeds=(0, 1), generations=2, episodes_per_generation=40, searchers=("neat",)
+) -> Grid:
     """Both domains, three allocators, tiny runs: a second or so per run."""
     return Grid(
         domains=("mountain-car", "scheduling"),
-        searchers=(Component("neat"),),
+        searchers=tuple(Component(s) for s in searchers),
         allocators=(Component("uniform"), Component("softmax"), Component("ie")),
         seeds=tuple(seeds),
         population=8,

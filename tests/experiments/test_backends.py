@@ -1,5 +1,6 @@
 """Every backend gives the same numbers, bit for bit, on the same grid."""
 
+import os
 import time
 
 import pytest
@@ -35,6 +36,11 @@ class Recorder(Progress):
 
 
 @pytest.fixture(scope="module")
+def grid(all_searchers_grid):
+    return all_searchers_grid
+
+
+@pytest.fixture(scope="module")
 def serial_results(tmp_path_factory, grid):
     out = tmp_path_factory.mktemp("serial")
     progress = Recorder()
@@ -64,7 +70,8 @@ def test_processes_match_serial_bit_for_bit(serial_results, grid, tmp_path):
 
 @pytest.mark.slow
 def test_local_ray_matches_serial_bit_for_bit(serial_results, grid, tmp_path):
-    pytest.importorskip("ray")
+    if not os.environ.get("CI"):  # CI installs the ray extra: there a missing Ray fails
+        pytest.importorskip("ray")
     began = time.perf_counter()
     run_grid(grid.configs(), tmp_path, RayBackend(workers=2))
     assert folder_contents(tmp_path) == folder_contents(serial_results[0])
