@@ -93,35 +93,39 @@ def parse_assignment(text: str) -> tuple[str | None, str, Any]:
 # ---------------------------------------------------------------------------- parser
 
 
-def _add_sizes(parser: argparse.ArgumentParser, defaults: Mapping[str, int | None]) -> None:
-    def note(key: str) -> str:
-        value = defaults.get(key)
-        return f" (default {value:,})" if value is not None else " (default: the preset's)"
-
-    parser.add_argument(
-        "--population",
-        type=positive,
-        default=defaults.get("population"),
-        help="candidates per generation" + note("population"),
-    )
-    parser.add_argument(
-        "--generations",
-        type=positive,
-        default=defaults.get("generations"),
-        help="generations per run" + note("generations"),
-    )
-    parser.add_argument(
+SIZE_FLAGS = {
+    "population": ("--population", positive, "candidates per generation"),
+    "generations": ("--generations", positive, "generations per run"),
+    "episodes_per_generation": (
         "--episodes-per-generation",
-        type=positive,
-        default=defaults.get("episodes_per_generation"),
-        help="episodes (the evaluation budget) per generation" + note("episodes_per_generation"),
-    )
-    parser.add_argument(
+        positive,
+        "episodes (the evaluation budget) per generation",
+    ),
+    "champion_episodes": (
         "--champion-episodes",
-        type=non_negative,
-        default=defaults.get("champion_episodes"),
-        help="further episodes scoring the final champion, 0 to skip" + note("champion_episodes"),
-    )
+        non_negative,
+        "further episodes scoring the final champion, 0 to skip",
+    ),
+}
+
+
+def _add_sizes(
+    parser: argparse.ArgumentParser,
+    defaults: Mapping[str, int | None],
+    default_text: Mapping[str, str] | None = None,
+) -> None:
+    """The four size flags; ``default_text`` describes defaults decided later."""
+    for key, (flag, kind, text) in SIZE_FLAGS.items():
+        value = defaults.get(key)
+        if value is not None:
+            note = f"{value:,}"
+        elif default_text is not None:
+            note = default_text[key]
+        else:
+            note = f"the paper's, {PAPER_SIZES[key]:,}"
+        parser.add_argument(
+            flag, type=kind, metavar="N", default=value, help=f"{text} (default {note})"
+        )
 
 
 def _add_execution(parser: argparse.ArgumentParser) -> None:
@@ -136,6 +140,7 @@ def _add_execution(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--workers",
         type=positive,
+        metavar="N",
         default=None,
         help="worker processes or local Ray CPUs (default: all cores)",
     )
@@ -155,6 +160,7 @@ def _add_execution(parser: argparse.ArgumentParser) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """The ``evalloc`` argument parser."""
     from evalloc import __version__
+    from evalloc.experiments.grid import REDUCED
 
     parser = argparse.ArgumentParser(
         prog="evalloc",
@@ -196,7 +202,9 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         help="a searcher parameter (repeatable)",
     )
-    run.add_argument("--seed", type=non_negative, default=0, help="the run's seed (default 0)")
+    run.add_argument(
+        "--seed", type=non_negative, metavar="N", default=0, help="the run's seed (default 0)"
+    )
     _add_sizes(run, PAPER_SIZES)
     run.add_argument("--out", required=True, type=Path, metavar="DIR", help="the run's folder")
     run.add_argument(
@@ -241,7 +249,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="a searcher parameter for every domain (repeatable)",
     )
     grid.add_argument(
-        "--seeds", type=positive, default=None, help="runs per method: seeds 0..N-1 (default 25)"
+        "--seeds",
+        type=positive,
+        metavar="N",
+        default=None,
+        help="runs per method: seeds 0..N-1 (default 25)",
     )
     _add_sizes(grid, {})
     grid.add_argument("--out", required=True, type=Path, metavar="DIR", help="the results folder")
@@ -271,8 +283,10 @@ def build_parser() -> argparse.ArgumentParser:
         "report. Without arguments: a reduced protocol that finishes in a few minutes "
         "on two cores and still shows the paper's effect; --full: the paper's protocol "
         "(100 generations x 10,000 episodes x 25 runs x 4 allocators x 2 domains). The "
-        "size flags below override either preset. Resumable: run it again after an "
-        "interruption.",
+        f"reduced protocol: population {REDUCED['population']}, {REDUCED['generations']} "
+        f"generations x {REDUCED['episodes_per_generation']:,} episodes, {REDUCED['runs']} "
+        "runs per method. The size flags below override either preset. Resumable: run "
+        "it again after an interruption.",
     )
     reproduce.add_argument("--full", action="store_true", help="the paper's full protocol")
     reproduce.add_argument(
@@ -288,9 +302,21 @@ def build_parser() -> argparse.ArgumentParser:
         help="searchers to run the protocol with (default: neat, as the paper)",
     )
     reproduce.add_argument(
-        "--runs", type=positive, default=None, help="runs per method (the preset's by default)"
+        "--runs",
+        type=positive,
+        metavar="N",
+        default=None,
+        help=f"runs (seeds) per method (default {REDUCED['runs']}, or 25 with --full)",
     )
-    _add_sizes(reproduce, {})
+    _add_sizes(
+        reproduce,
+        {},
+        {
+            key: f"{REDUCED[key]:,}"
+            + ("" if REDUCED[key] == PAPER_SIZES[key] else f", or {PAPER_SIZES[key]:,} with --full")
+            for key in PAPER_SIZES
+        },
+    )
     _add_execution(reproduce)
     return parser
 
