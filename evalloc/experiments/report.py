@@ -450,13 +450,13 @@ def _markdown(
 ) -> str:
     n_runs = sum(m.n_runs for ms in methods.values() for m in ms)
     episodes = sum(m.n_runs * m.configs[0].episodes for ms in methods.values() for m in ms)
-    core_seconds = sum(float(np.nansum(m.wall_seconds)) for ms in methods.values() for m in ms)
+    run_seconds = sum(float(np.nansum(m.wall_seconds)) for ms in methods.values() for m in ms)
     protocols = sorted({m.protocol for ms in methods.values() for m in ms})
     lines = [
         f"# {title or 'evalloc report: on-line evaluation allocation (Whiteson and Stone 2006)'}",
         "",
         f"Results: `{results}`, {n_runs} verified runs, {episodes:,} on-line episodes, "
-        f"{core_seconds / 3600:.2f} core-hours of runs in total. "
+        f"{run_seconds / 3600:.2f} hours of run wall time (summed over runs). "
         f"Protocol: {'; '.join(protocols)}; final champions scored over "
         f"{methods[next(iter(methods))][0].configs[0].champion_episodes:,} further episodes. "
         "The paper's protocol: population 100, 100 generations x 10,000 episodes, 25 runs "
