@@ -417,6 +417,12 @@ def main() -> None:
     p.add_argument("--searchers", default="neat,cma")
     p.add_argument("--out", help="write the results as JSON here")
     a = p.parse_args()
+    try:  # one BLAS thread: on a shared 2-core machine more only oversubscribe
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(1)
+    except ImportError:
+        pass
     began = time.perf_counter()
     if a.part == "bandits":
         out = bench_bandits(a.seeds, a.kalman_seeds)

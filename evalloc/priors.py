@@ -416,6 +416,54 @@ def fit_heritability(
     return h, math.sqrt(max(var, 0.0))
 
 
+class PriorCalibration:
+    """Widens a hook's prior stds by how far its last prior actually missed.
+
+    After a generation, the prior means are compared with the estimates they predicted:
+    ``factor^2 = mean((mean_i - m_i)^2 - sem_i^2) / mean(s_i^2)`` over evaluated
+    candidates (the excess of the squared errors over the estimates' own noise, per
+    unit of prior variance), clipped to ``[1, max_factor]`` so that a prior is never
+    made more confident than its model says. Model-based priors on rugged fitness
+    landscapes (a mountain-car policy that times out at -2,500 next to one that
+    reaches the goal) are otherwise overconfident.
+    """
+
+    def __init__(self, max_factor: float = 10.0) -> None:
+        self.max_factor = max_factor
+        self.factor = 1.0
+        self._last: Prior | None = None
+
+    def update(self, previous: Estimates | None) -> None:
+        """Refit the factor from the last prior and the estimates it predicted."""
+        last, self._last = self._last, None
+        if last is None or previous is None or previous.count.shape != last.mean.shape:
+            return
+        seen = previous.count > 0
+        known = getattr(last, "known", None)
+        if known is not None:
+            seen &= known
+        if seen.sum() < 2:
+            return
+        noise = _sem2(previous)[seen]
+        noise = np.where(np.isfinite(noise), noise, 0.0)
+        excess = float(np.mean((previous.mean[seen] - last.mean[seen]) ** 2 - noise))
+        scale = float(np.mean(last.std[seen] ** 2))
+        if scale > 0:
+            self.factor = min(max(math.sqrt(max(excess, 0.0) / scale), 1.0), self.max_factor)
+
+    def apply(self, prior: Prior) -> Prior:
+        """``prior`` with its stds multiplied by the factor (remembered for the next fit)."""
+        std = prior.std * self.factor
+        if isinstance(prior, CorrelatedPrior):
+            out: Prior = CorrelatedPrior(
+                mean=prior.mean, std=std, corr=prior.corr, known=prior.known
+            )
+        else:
+            out = Prior(mean=prior.mean, std=std)
+        self._last = out
+        return out
+
+
 class LineagePrior:
     """Prior hook for NEAT: children inherit their parents' estimates.
 
@@ -427,7 +475,8 @@ class LineagePrior:
     The heritability and the residual spread are re-estimated every generation from
     the previous generation's children and their parents (:func:`fit_heritability`);
     until there is a pair of generations to fit, ``heritability`` and the population
-    spread are used.
+    spread are used. The stds are then widened by how far the last prior missed
+    (:class:`PriorCalibration`).
 
     Args:
         heritability: the starting heritability, in [0, 1].
@@ -461,6 +510,7 @@ class LineagePrior:
         self.lengthscale = lengthscale
         self._last_parents: list[tuple[int, ...]] | None = None
         self._last_parent_estimates: Estimates | None = None
+        self.calibration = PriorCalibration()
 
     def __call__(self, searcher: Any, previous: Estimates | None) -> Prior | None:
         parents_of = getattr(searcher, "parents", None)
@@ -469,6 +519,7 @@ class LineagePrior:
                 f"LineagePrior needs a searcher with parents(i); {type(searcher).__name__} "
                 "has none (use KernelRegressionPrior for CMA-ES and ES)"
             )
+        self.calibration.update(previous)
         n = len(searcher.ask())
         parents = [tuple(int(p) for p in parents_of(i)) for i in range(n)]
         if previous is not None and self._last_parents is not None:
@@ -490,8 +541,10 @@ class LineagePrior:
         prior = lineage_prior(parents, previous, self.heritability, residual)
         std = prior.std * self.inflate
         if self.correlated:
-            return CorrelatedPrior(mean=prior.mean, std=std, corr=self._corr(searcher))
-        return Prior(mean=prior.mean, std=std)
+            return self.calibration.apply(
+                CorrelatedPrior(mean=prior.mean, std=std, corr=self._corr(searcher))
+            )
+        return self.calibration.apply(Prior(mean=prior.mean, std=std))
 
     def _refit(
         self, parents: list[tuple[int, ...]], parent_est: Estimates | None, children: Estimates
@@ -588,7 +641,8 @@ class KernelRegressionPrior:
 
     Keeps the previous generation's candidates (the parameter vectors ``ask`` returned;
     any candidate ``numpy.ravel`` turns into a vector) and regresses their estimates
-    onto this generation's candidates (:func:`kernel_regression_prior`).
+    onto this generation's candidates (:func:`kernel_regression_prior`); the stds are
+    widened by how far the last prior missed (:class:`PriorCalibration`).
 
     Args:
         kernel: kernel for the regression (and the correlation).
@@ -615,8 +669,10 @@ class KernelRegressionPrior:
         self.inflate = f
         self.correlated = correlated
         self._previous_params: np.ndarray | None = None
+        self.calibration = PriorCalibration()
 
     def __call__(self, searcher: Any, previous: Estimates | None) -> Prior | None:
+        self.calibration.update(previous)
         params = np.array([np.ravel(np.asarray(c, dtype=np.float64)) for c in searcher.ask()])
         last, self._previous_params = self._previous_params, params
         n = params.shape[0]
@@ -633,5 +689,5 @@ class KernelRegressionPrior:
         prior = kernel_regression_prior(last, previous, params, self.kernel, self.lengthscale)
         std = prior.std * self.inflate
         if corr is not None:
-            return CorrelatedPrior(mean=prior.mean, std=std, corr=corr)
-        return Prior(mean=prior.mean, std=std)
+            return self.calibration.apply(CorrelatedPrior(mean=prior.mean, std=std, corr=corr))
+        return self.calibration.apply(Prior(mean=prior.mean, std=std))

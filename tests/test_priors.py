@@ -226,3 +226,17 @@ def test_kernel_regression_hook_remembers_the_previous_generation():
 def test_hooks_reject_bad_settings(make, match):
     with pytest.raises(ValueError, match=match):
         make()
+
+
+def test_calibration_widens_a_prior_that_missed():
+    from evalloc.priors import PriorCalibration
+
+    cal = PriorCalibration()
+    prior = cal.apply(Prior(mean=np.zeros(4), std=np.full(4, 1.0)))
+    assert prior.std == pytest.approx(1.0)
+    # the estimates land 3 prior stds away (their own noise is negligible)
+    cal.update(_estimates([3.0, -3.0, 3.0, -3.0], [100] * 4, std=[0.1] * 4))
+    assert cal.factor == pytest.approx(3.0, rel=1e-3)
+    assert cal.apply(Prior(mean=np.zeros(2), std=np.ones(2))).std == pytest.approx(3.0, rel=1e-3)
+    cal.update(_estimates([0.0, 0.0], [100] * 2, std=[0.1] * 2))  # a perfect prior
+    assert cal.factor == 1.0  # never narrower than the model says

@@ -269,22 +269,36 @@ def _thompson_draw(
     if clip == 2:
         for r in range(k):
             root_prefix[r + 1] = root_prefix[r] + math.sqrt(ranked[r])
+    # The index bounds each clipped draw, so an arm whose bound is below the best draw
+    # so far cannot win: it is skipped without a draw (the pick's distribution is
+    # unchanged). Drawing the arm with the highest posterior mean first makes most
+    # arms skippable, so a select costs a few t-draws instead of K.
+    first = -1
+    first_mu = -np.inf
+    for i in range(k):
+        kappa = prior_precision[i] * noise_var + count[i]
+        if kappa > 0.0:
+            m = (prior_precision[i] * noise_var * prior_mean[i] + count[i] * mean[i]) / kappa
+            if m > first_mu:
+                first, first_mu = i, m
     best = -1
     best_draw = -np.inf
-    for i in range(k):
+    for step in range(k + 1):
+        if step == 0:
+            i = first
+        else:
+            i = step - 1
+            if i == first:
+                continue
+        if i < 0:
+            continue
         n = float(count[i])
         kappa0 = prior_precision[i] * noise_var
         kappa = kappa0 + n  # Eq. (86)
         if kappa <= 0.0:
             continue
         mu = (kappa0 * prior_mean[i] + n * mean[i]) / kappa  # Eq. (86)
-        alpha = alpha0 + 0.5 * n  # Eq. (88)
-        d = mean[i] - prior_mean[i]
-        beta = beta0 + 0.5 * m2[i] + 0.5 * kappa0 * n * d * d / kappa  # Eq. (89)
-        t, pos = _polar_t(u, pos, 2.0 * alpha)
-        if math.isnan(t):
-            return -1, pos
-        draw = mu + math.sqrt(beta / (alpha * kappa)) * t  # Student-t marginal, Eq. (97)
+        bound = np.inf
         if clip > 0:  # MOTS: never more optimistic than the index
             ni = n_eff[i]
             if clip == 1:
@@ -292,8 +306,16 @@ def _thompson_draw(
             else:
                 r = np.searchsorted(ranked, ni)  # Ada-UCB: sum_j min(n_i, sqrt(n_i n_j))
                 h = ni * (k - r) + math.sqrt(ni) * root_prefix[r]
-            bonus = math.sqrt(clip_c * max(0.0, math.log(horizon / h)) / ni)
-            draw = min(draw, mu + sigma * bonus)
+            bound = mu + sigma * math.sqrt(clip_c * max(0.0, math.log(horizon / h)) / ni)
+            if bound <= best_draw:
+                continue
+        alpha = alpha0 + 0.5 * n  # Eq. (88)
+        d = mean[i] - prior_mean[i]
+        beta = beta0 + 0.5 * m2[i] + 0.5 * kappa0 * n * d * d / kappa  # Eq. (89)
+        t, pos = _polar_t(u, pos, 2.0 * alpha)
+        if math.isnan(t):
+            return -1, pos
+        draw = min(mu + math.sqrt(beta / (alpha * kappa)) * t, bound)  # Student-t, Eq. (97)
         if draw > best_draw:
             best = i
             best_draw = draw

@@ -10,12 +10,14 @@ from alloc_helpers import feed, scripted_run, small_population
 from scipy import stats
 
 from evalloc.allocators.base import Prior
+from evalloc.allocators.interval_estimation import IntervalEstimation
 from evalloc.allocators.thompson import (
     ThompsonSampling,
     _polar_t,
     normal_gamma_posterior,
     normal_gamma_update,
 )
+from evalloc.bandits import FAMILIES, simulate
 
 
 def test_normal_gamma_sequential_updates_equal_the_batch_posterior():
@@ -144,3 +146,51 @@ def test_a_prior_sets_the_mean_prior():
 def test_invalid_hyperparameters_are_rejected(kwargs):
     with pytest.raises(ValueError, match=next(iter(kwargs))):
         ThompsonSampling(**kwargs)
+
+
+def _family_rewards(family: str, seeds: range, make_alloc, prior_error: float | None = None):
+    out = []
+    for s in seeds:
+        pop = FAMILIES[family](np.random.default_rng(s))
+        rng = np.random.default_rng(10_000 + s)
+        if prior_error is None:
+            out.append(simulate(make_alloc(), pop, rng).total_reward)
+            continue
+        err = prior_error * float(np.std(pop.means))
+        noise = np.random.default_rng(20_000 + s).standard_normal(pop.n_arms)
+        prior = Prior(mean=pop.means + err * noise, std=np.full(pop.n_arms, err))
+        alloc = make_alloc()
+        alloc.start(pop.n_arms, pop.max_pulls, prior=prior)
+        pulls = np.zeros(pop.n_arms, dtype=np.int64)
+        total = 0.0
+        for _ in range(pop.max_pulls):
+            i = alloc.select(rng)
+            total += pop.rewards[i, pulls[i]]
+            alloc.observe(i, float(pop.rewards[i, pulls[i]]))
+            pulls[i] += 1
+        out.append(total)
+    return np.array(out)
+
+
+@pytest.mark.slow
+def test_beats_interval_estimation_on_at_least_two_families():
+    """The acceptance claim, paired on common random numbers, one setting throughout
+    (K = 100, e = 10,000; seeds 2000+, apart from the seeds the defaults were chosen on)."""
+    seeds = range(2000, 2080)
+    significant = []
+    for family in FAMILIES:
+        ts = _family_rewards(family, seeds, ThompsonSampling)
+        ie = _family_rewards(family, seeds, IntervalEstimation)
+        p = stats.ttest_rel(ts, ie).pvalue
+        significant.append(bool((ts - ie).mean() > 0 and p < 0.05))
+    assert sum(significant) >= 2, significant
+
+
+@pytest.mark.slow
+def test_an_inherited_prior_pays():
+    """A calibrated prior (error half the spread of the means) lets the allocator skip
+    the first episode of weak candidates and shrink toward the prior: more reward."""
+    seeds = range(3000, 3030)
+    plain = _family_rewards("gaussian", seeds, ThompsonSampling)
+    informed = _family_rewards("gaussian", seeds, ThompsonSampling, prior_error=0.5)
+    assert (informed - plain).mean() > 0 and stats.ttest_rel(informed, plain).pvalue < 0.01
