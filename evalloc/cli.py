@@ -543,8 +543,11 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def _print_claims(claims: Sequence[Any]) -> None:
-    for c in claims:
+    tested = [c for c in claims if c.status != "not tested"]
+    for c in tested:
         print(f"[{c.status}] {c.domain}/{c.searcher}: {c.text}")
+    if len(tested) < len(claims):
+        print(f"({len(claims) - len(tested)} of the paper's claims not tested: methods missing)")
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:

@@ -86,13 +86,21 @@ def _method_key(config: RunConfig) -> tuple[Any, ...]:
     )
 
 
+SEARCHER_ORDER = ("neat", "cma", "es")  # the paper's searcher first, then the others
+
+
 def _order(config: RunConfig) -> tuple[Any, ...]:
+    searcher_rank = (
+        SEARCHER_ORDER.index(config.searcher)
+        if config.searcher in SEARCHER_ORDER
+        else len(SEARCHER_ORDER)
+    )
     rank = (
         PAPER_ALLOCATORS.index(config.allocator)
         if config.allocator in PAPER_ALLOCATORS
         else len(PAPER_ALLOCATORS)
     )
-    return (config.searcher, rank, config.allocator, str(config.allocator_params))
+    return (searcher_rank, config.searcher, rank, config.allocator, str(config.allocator_params))
 
 
 def _labels(keys: Sequence[tuple[Any, ...]]) -> list[str]:
@@ -131,8 +139,9 @@ def collect(
             without reading the episode records; the curve fields are then empty).
 
     Returns:
-        ``{domain: [method, ...]}``, domains sorted, methods in the paper's order
-        (uniform, egreedy, softmax, ie, then others).
+        ``{domain: [method, ...]}``, domains sorted, methods by searcher (neat, cma,
+        es, then others) and allocator in the paper's order (uniform, egreedy,
+        softmax, ie, then others).
     """
     by_domain: dict[str, dict[tuple[Any, ...], list[StoredRun]]] = {}
     for run in runs:

@@ -272,7 +272,7 @@ def _paper_claims(domain: str) -> list[tuple[str, tuple[str, ...], Judge]]:
     claims: list[tuple[str, tuple[str, ...], Judge]] = [
         (
             "All three on-line methods (ε-greedy, softmax, interval estimation) accrue more "
-            "reward per episode than off-line NEAT (uniform) (Figs. 4, 5)",
+            "reward per episode than uniform allocation (off-line NEAT) (Figs. 4, 5)",
             ALL,
             _online_above_uniform,
         ),
@@ -319,7 +319,7 @@ def _paper_claims(domain: str) -> list[tuple[str, tuple[str, ...], Judge]]:
     claims.append(
         (
             "Softmax and interval estimation do not sacrifice champion quality: their "
-            "champions are not significantly worse than off-line NEAT's",
+            "champions are not significantly worse than uniform allocation's (off-line NEAT)",
             ("uniform", "softmax", "ie"),
             _no_offline_cost,
         )
@@ -494,25 +494,35 @@ def _markdown(
             "",
         ]
     lines += ["## The paper's claims", ""]
-    if claims:
+    tested = [c for c in claims if c.status != "not tested"]
+    untested = [c for c in claims if c.status == "not tested"]
+    if tested:
         lines += ["| domain | searcher | claim | result | evidence |", "|---|---|---|---|---|"]
-        for c in claims:
-            result = {"held": "**held**", "did not hold": "**did not hold**"}.get(
-                c.status, c.status
-            )
+        for c in tested:
+            result = f"**{c.status}**"
             lines.append(f"| {c.domain} | {c.searcher} | {c.text} | {result} | {c.evidence} |")
-        failed = [c for c in claims if c.status == "did not hold"]
+        failed = [c for c in tested if c.status == "did not hold"]
         lines += [""]
         if failed:
             lines.append(
-                f"{len(failed)} of {len(claims)} checked claims did not hold on these "
-                "measurements: " + "; ".join(f"{c.domain}: {c.text}" for c in failed) + "."
+                f"{len(failed)} of {len(tested)} checked claims did not hold on these "
+                "measurements: "
+                + "; ".join(f"{c.domain} ({c.searcher}): {c.text}" for c in failed)
+                + "."
             )
         else:
-            lines.append(f"All {len(claims)} checked claims held on these measurements.")
+            lines.append(f"All {len(tested)} checked claims held on these measurements.")
         lines.append("")
     else:
-        lines += ["No searcher has runs of the paper's allocators; no claim was checked.", ""]
+        lines += ["No claim could be checked: no searcher has runs of the methods compared.", ""]
+    if untested:
+        lines += [
+            f"{len(untested)} claims were not tested for lack of runs: "
+            + "; ".join(f"{c.domain} ({c.searcher}): {c.evidence}" for c in untested[:3])
+            + ("; ..." if len(untested) > 3 else "")
+            + ".",
+            "",
+        ]
     if rejected:
         lines += [
             "## Run folders left out",

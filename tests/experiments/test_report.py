@@ -98,7 +98,7 @@ def test_claims_that_fail_are_said_plainly(tmp_path):
     assert (
         claims[
             "All three on-line methods (ε-greedy, softmax, interval estimation) accrue more "
-            "reward per episode than off-line NEAT (uniform) (Figs. 4, 5)"
+            "reward per episode than uniform allocation (off-line NEAT) (Figs. 4, 5)"
         ].status
         == "held"
     )
