@@ -262,17 +262,25 @@ def verify_run(folder: Path, expected: RunConfig | None = None) -> StoredRun:
     if not isinstance(files, dict) or any(name not in files for name in REQUIRED_FILES):
         raise CorruptRunError(f"{summary_path}: the manifest does not list {REQUIRED_FILES}")
     for name, entry in files.items():
-        _verify_file(folder, name, entry)
+        try:
+            _verify_file(folder, name, entry)
+        except OSError as err:  # vanished or unreadable while checking
+            raise CorruptRunError(f"{folder / name}: unreadable ({err})") from None
     try:
         config = RunConfig.from_dict(json.loads((folder / CONFIG).read_text()))
-    except (ValueError, TypeError) as err:
+    except (OSError, ValueError, TypeError) as err:
         raise CorruptRunError(f"{folder / CONFIG}: not a run configuration ({err})") from None
     if summary.get("config_digest") != config.digest:
         raise CorruptRunError(f"{folder}: the summary belongs to another configuration")
     if expected is not None and config != expected:
         raise CorruptRunError(f"{folder}: holds {config}, expected {expected}")
     run = StoredRun(folder=folder, config=config, summary=summary)
-    _verify_headline(run)
+    try:
+        _verify_headline(run)
+    except (OSError, ValueError) as err:
+        if isinstance(err, CorruptRunError):
+            raise
+        raise CorruptRunError(f"{folder}: unreadable data ({err})") from None
     return run
 
 
