@@ -38,6 +38,24 @@ PAPER_SIZES = {
 }
 
 
+GRID_SPEC_EXAMPLE = """\
+A --spec file, for example:
+
+  {"domains": ["mountain-car", "scheduling"],
+   "searchers": ["neat", {"name": "cma", "params": {"hidden": [8], "sigma0": 0.3}}],
+   "allocators": ["uniform",
+                  {"name": "softmax", "domain_params": {"mountain-car": {"tau": 50},
+                                                        "scheduling": {"tau": 500}}}],
+   "seeds": 10, "population": 100, "generations": 20,
+   "episodes_per_generation": 2000, "champion_episodes": 1000}
+
+"seeds" is a count (0..n-1) or a list; a component is a name (the paper's settings)
+or {"name", "params", "domain_params"}; size flags given on the command line override
+the file's. On the command line, --param values are numbers, true/false, none,
+comma-separated lists (hidden=16,8) or text.
+"""
+
+
 class UsageError(ValueError):
     """An invalid command line the parser could not catch itself."""
 
@@ -64,7 +82,9 @@ non_negative = _count(0)
 
 
 def parse_value(text: str) -> Any:
-    """A parameter value from the command line: int, float, bool, none, or the text."""
+    """A parameter value: int, float, bool, none, a comma-separated list, or the text."""
+    if "," in text:
+        return tuple(parse_value(part) for part in text.split(",") if part)
     if re.fullmatch(r"[+-]?\d+", text):
         return int(text)
     try:
@@ -222,6 +242,8 @@ def build_parser() -> argparse.ArgumentParser:
         "interrupted grid resumes where it stopped. Give the grid as flags or as a JSON "
         "file (--spec; see evalloc.experiments.grid). Allocators without --param get the "
         "paper's setting for each domain.",
+        epilog=GRID_SPEC_EXAMPLE,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     grid.add_argument(
         "--spec", type=Path, default=None, help="a JSON grid file (instead of the flags below)"

@@ -29,34 +29,42 @@ HASH_LENGTH = 10  # hex digits of sha256 in a folder name: 40 bits, collisions n
 Params = tuple[tuple[str, Any], ...]  # sorted (name, value) pairs: hashable and frozen
 
 
+def _scalar(value: Any, name: str, what: str) -> Any:
+    if isinstance(value, (np.integer, np.floating, np.bool_)):
+        value = value.item()
+    if value is not None and not isinstance(value, (bool, int, float, str)):
+        raise ValueError(
+            f"{what} parameter {name}={value!r} must be a number, a string, a bool, None or "
+            "a list of those (runs are described by JSON values)"
+        )
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ValueError(f"{what} parameter {name}={value!r} must be finite")
+    return value
+
+
 def freeze_params(params: Mapping[str, Any] | Params | None, what: str) -> Params:
-    """Sorted ``(name, value)`` pairs of JSON scalars, validated.
+    """Sorted ``(name, value)`` pairs of JSON scalars (or tuples of them), validated.
 
     Args:
-        params: a mapping (or already frozen pairs) of parameter names to values.
+        params: a mapping (or already frozen pairs) of parameter names to values; a
+            value is a finite number, a string, a bool, None, or a list of those (kept
+            as a tuple, e.g. hidden layer sizes).
         what: what the parameters belong to, for error messages.
 
     Returns:
         The parameters as a tuple of pairs sorted by name.
 
     Raises:
-        ValueError: for a name that is not a string or a value that is not a finite
-            number, a string, a bool or None.
+        ValueError: for a name that is not a string or a value of another kind.
     """
-    items = dict(params or {})
-    for name, value in items.items():
+    items: dict[str, Any] = {}
+    for name, value in dict(params or {}).items():
         if not isinstance(name, str) or not name:
             raise ValueError(f"{what} parameter names must be non-empty strings, got {name!r}")
-        if isinstance(value, (np.integer, np.floating, np.bool_)):
-            value = value.item()
-            items[name] = value
-        if value is not None and not isinstance(value, (bool, int, float, str)):
-            raise ValueError(
-                f"{what} parameter {name}={value!r} must be a number, a string, a bool or "
-                "None (runs are described by JSON scalars)"
-            )
-        if isinstance(value, float) and not math.isfinite(value):
-            raise ValueError(f"{what} parameter {name}={value!r} must be finite")
+        if isinstance(value, (list, tuple)):
+            items[name] = tuple(_scalar(v, name, what) for v in value)
+        else:
+            items[name] = _scalar(value, name, what)
     return tuple(sorted(items.items()))
 
 

@@ -34,6 +34,9 @@ def test_parameter_order_does_not_matter_and_configs_are_hashable():
 def test_round_trip_through_json():
     c = config(searcher_params={"weight_mutation_power": 0.005}, champion_episodes=0)
     assert RunConfig.from_dict(json.loads(json.dumps(c.to_dict()))) == c
+    listed = config(searcher="cma", searcher_params={"hidden": [16, 8]})
+    assert dict(listed.searcher_params) == {"hidden": (16, 8)}
+    assert RunConfig.from_dict(json.loads(json.dumps(listed.to_dict()))) == listed
 
 
 @pytest.mark.parametrize(
@@ -45,7 +48,8 @@ def test_round_trip_through_json():
         ({"episodes_per_generation": True}, "episodes_per_generation"),
         ({"champion_episodes": -1}, "champion_episodes"),
         ({"domain": ""}, "domain"),
-        ({"allocator_params": {"tau": [1, 2]}}, "tau"),
+        ({"allocator_params": {"tau": {"a": 1}}}, "tau"),
+        ({"allocator_params": {"tau": [1, [2]]}}, "tau"),
         ({"allocator_params": {"tau": float("nan")}}, "finite"),
     ],
 )
