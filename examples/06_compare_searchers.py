@@ -18,6 +18,8 @@ Run (the defaults are the paper's protocol, hours on two cores; go smaller first
 
 import argparse
 import itertools
+import json
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 
@@ -36,7 +38,7 @@ SEARCHER_PARAMS = {  # found by short tuning runs; see /work/notes/issue5_result
     ("neat", "scheduling"): {},
     ("cma", "mountain-car"): {"sigma0": 1.0},
     ("cma", "scheduling"): {"sigma0": 1.0},
-    ("es", "mountain-car"): {"sigma": 0.5, "learning_rate": 0.3},
+    ("es", "mountain-car"): {"sigma": 1.0, "learning_rate": 0.3},
     ("es", "scheduling"): {"sigma": 0.5, "learning_rate": 0.2},
 }
 
@@ -53,7 +55,10 @@ def one_run(task):
     domain_name, searcher_name, allocator_name, run, args = task
     domain = get_domain(domain_name)
     rng = np.random.default_rng([args.seed, run, 1])  # the same for every allocator
-    params = SEARCHER_PARAMS[searcher_name, domain_name]
+    params = {**SEARCHER_PARAMS[searcher_name, domain_name]}
+    params.update(json.loads(args.params).get(f"{searcher_name}/{domain_name}", {}))
+    if "hidden" in params:
+        params["hidden"] = tuple(params["hidden"])
     searcher = make_searcher(searcher_name, domain, args.population, rng, **params)
     allocator = make_allocator(allocator_name, **allocator_params(allocator_name, domain_name))
     with single_threaded():  # one BLAS thread per run: parallelism is across runs
@@ -89,6 +94,11 @@ def main():
     parser.add_argument("--allocators", nargs="+", default=list(ALLOCATORS))
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--params",
+        default="{}",
+        help='searcher settings to override, JSON: {"es/mountain-car": {"sigma": 1.0}}',
+    )
     args = parser.parse_args()
 
     tasks = [
@@ -98,8 +108,12 @@ def main():
         )
     ]
     began = time.perf_counter()
+    results = {}
     with ProcessPoolExecutor(args.workers) as pool:
-        results = {key: (online, champ) for key, online, champ in pool.map(one_run, tasks)}
+        for key, online, champion in pool.map(one_run, tasks):
+            results[key] = online, champion
+            done = f"{len(results)}/{len(tasks)} {key}"
+            print(f"{done}: on-line {online:.1f}, champion {champion:.1f}", file=sys.stderr)
 
     print(
         f"{args.generations} generations x {args.episodes_per_generation} episodes, population "
