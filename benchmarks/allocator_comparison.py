@@ -83,9 +83,10 @@ def paired(a: np.ndarray, b: np.ndarray) -> dict[str, float]:
     n = d.size
     se = float(d.std(ddof=1) / np.sqrt(n)) if n > 1 else float("nan")
     t_p = float(stats.ttest_rel(a, b).pvalue) if n > 1 and d.any() else 1.0
+    t_p1 = float(stats.ttest_rel(a, b, alternative="greater").pvalue) if n > 1 and d.any() else 1.0
     w_p = float(stats.wilcoxon(d).pvalue) if n > 1 and d.any() else 1.0
-    return {"diff": float(d.mean()), "se": se, "t_p": t_p, "wilcoxon_p": w_p,
-            "wins": float(np.mean(d > 0))}  # fmt: skip
+    return {"diff": float(d.mean()), "se": se, "t_p": t_p, "t_p_greater": t_p1,
+            "wilcoxon_p": w_p, "wins": float(np.mean(d > 0))}  # fmt: skip
 
 
 def mean_se(x: Any) -> tuple[float, float]:
@@ -96,10 +97,12 @@ def mean_se(x: Any) -> tuple[float, float]:
 # ----------------------------------------------------------------------- bandits
 
 
-def bench_bandits(seeds: int, kalman_seeds: int) -> dict[str, Any]:
+def bench_bandits(seeds: int, kalman_seeds: int, only: list[str] | None) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for family, make in FAMILIES.items():
         allocs = {**paper_allocators(TAU[family]), **new_allocators()}
+        if only:
+            allocs = {n: f for n, f in allocs.items() if n in only or n == "ie(20)"}
         rows: dict[str, dict[str, list[float]]] = {n: {} for n in allocs}
         for s in range(seeds):
             pop = make(np.random.default_rng(1000 + s))
@@ -139,15 +142,15 @@ def print_bandits(out: dict[str, Any]) -> None:
     for family, fam in out.items():
         print(f"\n### {family} (K = 100, e = 10,000)\n")
         print(
-            "| allocator | n | cumulative reward | vs IE(20): diff ± se | t-test p | "
-            "Wilcoxon p | wins | Kendall tau | top-10 shortfall | us/episode |"
+            "| allocator | n | cumulative reward | vs IE(20): diff ± se | t-test p | one-sided p "
+            "| Wilcoxon p | wins | Kendall tau | top-10 shortfall | us/episode |"
         )
-        print("|---|---|---|---|---|---|---|---|---|---|")
+        print("|---|---|---|---|---|---|---|---|---|---|---|")
         for name, r in fam.items():
             v = r["vs_ie"]
             print(
                 f"| {name} | {r['n']} | {r['reward'][0]:,.0f} ± {r['reward'][1]:,.0f} | "
-                f"{v['diff']:+,.0f} ± {v['se']:,.0f} | {v['t_p']:.2g} | "
+                f"{v['diff']:+,.0f} ± {v['se']:,.0f} | {v['t_p']:.2g} | {v['t_p_greater']:.2g} | "
                 f"{v['wilcoxon_p']:.2g} | {v['wins']:.2f} | {r['kendall'][0]:.3f} | "
                 f"{r['top10'][0]:.1f} | {r['us_per_episode']:.1f} |"
             )
@@ -415,6 +418,7 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=2000)
     p.add_argument("--generations", type=int, default=10)
     p.add_argument("--searchers", default="neat,cma")
+    p.add_argument("--allocators", help="bandits: only these (comma-separated) and ie(20)")
     p.add_argument("--out", help="write the results as JSON here")
     a = p.parse_args()
     try:  # one BLAS thread: on a shared 2-core machine more only oversubscribe
@@ -425,7 +429,8 @@ def main() -> None:
         pass
     began = time.perf_counter()
     if a.part == "bandits":
-        out = bench_bandits(a.seeds, a.kalman_seeds)
+        only = a.allocators.split(",") if a.allocators else None
+        out = bench_bandits(a.seeds, a.kalman_seeds, only)
         print_bandits(out)
     elif a.part == "parallel":
         out = bench_parallel(a.seeds)

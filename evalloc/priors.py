@@ -266,8 +266,11 @@ class PriorAwareAllocator(EvaluationAllocator):
     ``n0_i = sigma^2 / s_i^2`` episodes at the generation's noise scale sigma
     (:func:`shared_noise_std`), so its posterior mean is
     ``(n0_i m_i + n_i xbar_i) / (n0_i + n_i)`` and its effective count ``n0_i + n_i``
-    (the conjugate normal update with known variance). Subclasses read
-    ``self._prior_mean`` and ``self._prior_precision`` (``1 / s_i^2``, 0 for no prior).
+    (the conjugate normal update with known variance). A prior is worth at most the
+    generation's average share of episodes, ``n0_i <= budget / K``, so that the
+    episodes can overrule a prior that is confidently wrong. Subclasses read
+    ``self._prior_mean`` and :meth:`_precision` (``1 / s_i^2`` capped so, 0 for no
+    prior).
 
     Args:
         skip_z: prior interval width for skipping first episodes (see
@@ -300,6 +303,14 @@ class PriorAwareAllocator(EvaluationAllocator):
             std = np.maximum(prior.std, 1e-12 * (np.abs(prior.mean) + 1.0))
             self._prior_mean = np.where(known, prior.mean, 0.0)
             self._prior_precision = np.where(known, 1.0 / std**2, 0.0)
+
+    def _precision(self, noise_var: float) -> np.ndarray:
+        """(K,) prior precisions, capped at ``budget / K`` pseudo-episodes of noise
+        variance ``noise_var``."""
+        if self._prior is None or noise_var <= 0.0:
+            return self._prior_precision
+        s = self._stats
+        return np.minimum(self._prior_precision, s.budget / s.n_candidates / noise_var)
 
     def _choose(self, rng: np.random.Generator) -> int:
         c = self._cursor
@@ -417,51 +428,53 @@ def fit_heritability(
 
 
 class PriorCalibration:
-    """Widens a hook's prior stds by how far its last prior actually missed.
+    """Scales a hook's prior stds by how far its predictions actually missed.
 
-    After a generation, the prior means are compared with the estimates they predicted:
-    ``factor^2 = mean((mean_i - m_i)^2 - sem_i^2) / mean(s_i^2)`` over evaluated
-    candidates (the excess of the squared errors over the estimates' own noise, per
-    unit of prior variance), clipped to ``[1, max_factor]`` so that a prior is never
-    made more confident than its model says. Model-based priors on rugged fitness
-    landscapes (a mountain-car policy that times out at -2,500 next to one that
-    reaches the goal) are otherwise overconfident.
+    After a generation, the uncalibrated prior means are compared with the estimates
+    they predicted: ``factor^2 = mean((mean_i - m_i)^2 - sem_i^2) / mean(s_i^2)`` over
+    evaluated candidates (the excess of the squared errors over the estimates' own
+    noise, per unit of the model's prior variance), clipped to ``[1, max_factor]`` so
+    that a prior is never more confident than its model says. Until one generation has
+    been checked, the prior is held back (:meth:`apply` returns no information): a
+    model-based prior on a rugged fitness landscape (a mountain-car policy that times
+    out at -2,500 next to one that reaches the goal) can be badly overconfident, and
+    a generation spent on a wrong prior costs more than one without.
     """
 
     def __init__(self, max_factor: float = 10.0) -> None:
         self.max_factor = max_factor
         self.factor = 1.0
-        self._last: Prior | None = None
+        self.checked = False
+        self._raw: Prior | None = None
 
     def update(self, previous: Estimates | None) -> None:
-        """Refit the factor from the last prior and the estimates it predicted."""
-        last, self._last = self._last, None
-        if last is None or previous is None or previous.count.shape != last.mean.shape:
+        """Refit the factor from the last uncalibrated prior and the estimates."""
+        raw, self._raw = self._raw, None
+        if raw is None or previous is None or previous.count.shape != raw.mean.shape:
             return
         seen = previous.count > 0
-        known = getattr(last, "known", None)
+        known = getattr(raw, "known", None)
         if known is not None:
             seen &= known
         if seen.sum() < 2:
             return
         noise = _sem2(previous)[seen]
         noise = np.where(np.isfinite(noise), noise, 0.0)
-        excess = float(np.mean((previous.mean[seen] - last.mean[seen]) ** 2 - noise))
-        scale = float(np.mean(last.std[seen] ** 2))
+        excess = float(np.mean((previous.mean[seen] - raw.mean[seen]) ** 2 - noise))
+        scale = float(np.mean(raw.std[seen] ** 2))
         if scale > 0:
             self.factor = min(max(math.sqrt(max(excess, 0.0) / scale), 1.0), self.max_factor)
+            self.checked = True
 
-    def apply(self, prior: Prior) -> Prior:
-        """``prior`` with its stds multiplied by the factor (remembered for the next fit)."""
+    def apply(self, prior: Prior) -> Prior | None:
+        """``prior`` with its stds scaled by the factor; ``None`` (or, for a
+        :class:`CorrelatedPrior`, the correlation alone) until a check has been made."""
+        self._raw = prior
         std = prior.std * self.factor
         if isinstance(prior, CorrelatedPrior):
-            out: Prior = CorrelatedPrior(
-                mean=prior.mean, std=std, corr=prior.corr, known=prior.known
-            )
-        else:
-            out = Prior(mean=prior.mean, std=std)
-        self._last = out
-        return out
+            known = prior.known if self.checked else np.zeros(prior.mean.shape[0], bool)
+            return CorrelatedPrior(mean=prior.mean, std=std, corr=prior.corr, known=known)
+        return Prior(mean=prior.mean, std=std) if self.checked else None
 
 
 class LineagePrior:
@@ -562,7 +575,10 @@ class LineagePrior:
         idx = np.array([c for c, _ in pairs])
         y = children.mean[idx]
         noise = _sem2(children)[idx]
-        self.heritability, self.residual_std = fit_heritability(x, y, noise)
+        self.heritability, residual = fit_heritability(x, y, noise)
+        # Never below half the children's spread: a fit whose residuals look like pure
+        # noise would otherwise make the prior (nearly) certain.
+        self.residual_std = max(residual, 0.5 * float(np.std(y)))
 
     def _corr(self, searcher: Any) -> np.ndarray:
         dm = getattr(searcher, "distance_matrix", None)
@@ -590,7 +606,8 @@ def kernel_regression_prior(
     Model: fitness ``f(x) = mu + g(x)``, ``g ~ GP(0, tau^2 k(|x - x'| / l))``; each
     evaluated previous candidate gives ``mean_j = f(x_j) + noise`` with variance
     ``sem_j^2``. ``mu`` is the mean of the estimates, ``tau^2`` their variance less the
-    average noise variance (empirical Bayes), ``l`` the median distance between the
+    average noise variance (empirical Bayes; at least a quarter of their variance),
+    ``l`` the median distance between the
     previous candidates. The prior of a new candidate is the GP posterior at its
     parameters (Rasmussen and Williams 2006, Eq. 2.23-2.24).
 
@@ -623,7 +640,9 @@ def kernel_regression_prior(
     x, y = xp[seen], previous.mean[seen]
     noise = _sem2(previous)[seen]
     mu = float(y.mean())
-    tau2 = max(float(np.var(y)) - float(np.mean(noise)), 1e-12 * float(np.var(y)) + 1e-300)
+    # At least a quarter of the estimates' variance: when the generation's differences
+    # look like noise, EB would otherwise declare the function flat and the prior certain.
+    tau2 = max(float(np.var(y)) - float(np.mean(noise)), 0.25 * float(np.var(y)), 1e-300)
     ell = median_distance(euclidean_distances(x)) if lengthscale is None else float(lengthscale)
     rho = KERNELS[kernel]
     kxx = tau2 * rho(euclidean_distances(x) / ell) + np.diag(noise)

@@ -183,6 +183,7 @@ def test_lineage_hook_builds_a_prior_and_refits_heritability():
     gen0 = _estimates([0.0, 10.0, 20.0, 30.0], [5] * 4)
     second = hook(_FakeNEAT([(3,), (3,), (0,), (1, 2)] * 2, np.zeros((8, 8))), gen0)
     assert isinstance(second, CorrelatedPrior) and second.mean[0] > second.mean[2]
+    assert not second.known.any()  # unchecked: only the correlation is passed on
     # children whose means follow their parents exactly: heritability near 1
     gen1 = _estimates([30.0, 30.0, 0.0, 15.0] * 2, [50] * 8, std=[0.1] * 8)
     hook(_FakeNEAT([(0,)] * 8, np.zeros((8, 8))), gen1)
@@ -206,8 +207,11 @@ def test_kernel_regression_hook_remembers_the_previous_generation():
     hook = KernelRegressionPrior(correlated=False)
     rng = np.random.default_rng(0)
     assert hook(_FakeCMA(rng.normal(size=(6, 3))), None) is None
+    # the first model prior is held back until one generation has checked it
+    assert hook(_FakeCMA(rng.normal(size=(6, 3))), _estimates(np.arange(6.0), [3] * 6)) is None
     prior = hook(_FakeCMA(rng.normal(size=(6, 3))), _estimates(np.arange(6.0), [3] * 6))
     assert isinstance(prior, Prior) and prior.mean.shape == (6,)
+    assert hook.calibration.checked and hook.calibration.factor >= 1.0
     corr_hook = KernelRegressionPrior(correlated=True)
     first = corr_hook(_FakeCMA(rng.normal(size=(5, 2))), None)
     assert isinstance(first, CorrelatedPrior) and first.corr.shape == (5, 5)
@@ -228,15 +232,15 @@ def test_hooks_reject_bad_settings(make, match):
         make()
 
 
-def test_calibration_widens_a_prior_that_missed():
+def test_calibration_holds_the_first_prior_back_then_widens_one_that_missed():
     from evalloc.priors import PriorCalibration
 
     cal = PriorCalibration()
-    prior = cal.apply(Prior(mean=np.zeros(4), std=np.full(4, 1.0)))
-    assert prior.std == pytest.approx(1.0)
+    assert cal.apply(Prior(mean=np.zeros(4), std=np.full(4, 1.0))) is None  # unchecked
     # the estimates land 3 prior stds away (their own noise is negligible)
     cal.update(_estimates([3.0, -3.0, 3.0, -3.0], [100] * 4, std=[0.1] * 4))
-    assert cal.factor == pytest.approx(3.0, rel=1e-3)
-    assert cal.apply(Prior(mean=np.zeros(2), std=np.ones(2))).std == pytest.approx(3.0, rel=1e-3)
-    cal.update(_estimates([0.0, 0.0], [100] * 2, std=[0.1] * 2))  # a perfect prior
+    assert cal.checked and cal.factor == pytest.approx(3.0, rel=1e-3)
+    widened = cal.apply(Prior(mean=np.zeros(2), std=np.ones(2)))
+    assert widened is not None and widened.std == pytest.approx(3.0, rel=1e-3)
+    cal.update(_estimates([0.0, 0.0], [100] * 2, std=[0.1] * 2))  # a perfect prediction
     assert cal.factor == 1.0  # never narrower than the model says

@@ -172,7 +172,10 @@ class KalmanKnowledgeGradient(PriorAwareAllocator):
         prior = self._prior
         mean = np.where(self._known, prior.mean if prior is not None else 0.0, fill_mean)
         std = np.where(self._known, prior.std if prior is not None else 0.0, fill_std)
-        std = np.maximum(std, 1e-9 * fill_std + 1e-300)  # a certain prior stays invertible
+        # A prior is worth at most the average share of episodes (see
+        # PriorAwareAllocator), which also keeps a "certain" prior invertible.
+        s_min = math.sqrt(r * s.n_candidates / s.budget)
+        std = np.maximum(std, s_min)
         cov = std[:, None] * self._corr * std[None, :]
         check_psd(cov, "the prior covariance", self.psd_tol)
         return mean, cov

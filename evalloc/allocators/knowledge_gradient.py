@@ -69,14 +69,15 @@ class KnowledgeGradient(PriorAwareAllocator):
 
     def _choose_by_rule(self, rng: np.random.Generator) -> int:
         s = self._stats
+        sigma = shared_noise_std(s)
         return int(
             _kg_argmax(
                 s.mean,
                 s.count,
                 s.pending,
                 self._prior_mean,
-                self._prior_precision,
-                shared_noise_std(s),
+                self._precision(sigma * sigma),
+                sigma,
                 float(max(s.budget - s.spent - s.n_pending - 1, 0)),
                 self._mu,
                 self._n,
@@ -91,7 +92,7 @@ class KnowledgeGradient(PriorAwareAllocator):
         """
         s = self.stats
         sigma = shared_noise_std(s)
-        n0 = self._prior_precision * sigma**2
+        n0 = self._precision(sigma**2) * sigma**2
         eligible = (s.count > 0) | (n0 > 0)
         with np.errstate(divide="ignore", invalid="ignore"):
             mu = (n0 * self._prior_mean + s.count * s.mean) / (n0 + s.count)

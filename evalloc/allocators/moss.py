@@ -70,14 +70,15 @@ class MOSS(PriorAwareAllocator):
 
     def _choose_by_rule(self, rng: np.random.Generator) -> int:
         s = self._stats
+        sigma = shared_noise_std(s)
         return int(
             _moss_argmax(
                 s.mean,
                 s.count,
                 s.pending,
                 self._prior_mean,
-                self._prior_precision,
-                shared_noise_std(s),
+                self._precision(sigma * sigma),
+                sigma,
                 self.c,
                 float(s.budget),
             )
@@ -91,7 +92,7 @@ class MOSS(PriorAwareAllocator):
         """
         s = self.stats
         sigma = shared_noise_std(s)
-        n0 = self._prior_precision * sigma**2
+        n0 = self._precision(sigma**2) * sigma**2
         with np.errstate(divide="ignore", invalid="ignore"):
             mu = (n0 * self._prior_mean + s.count * s.mean) / (n0 + s.count)
             n = n0 + s.count + s.pending
@@ -162,14 +163,15 @@ class AdaUCB(MOSS):
 
     def _choose_by_rule(self, rng: np.random.Generator) -> int:
         s = self._stats
+        sigma = shared_noise_std(s)
         return int(
             _ada_argmax(
                 s.mean,
                 s.count,
                 s.pending,
                 self._prior_mean,
-                self._prior_precision,
-                shared_noise_std(s),
+                self._precision(sigma * sigma),
+                sigma,
                 self.c,
                 float(s.budget),
                 self._n,
@@ -184,7 +186,7 @@ class AdaUCB(MOSS):
         """
         s = self.stats
         sigma = shared_noise_std(s)
-        n0 = self._prior_precision * sigma**2
+        n0 = self._precision(sigma**2) * sigma**2
         eligible = (s.count > 0) | (n0 > 0)
         n = np.where(eligible, n0 + s.count + s.pending, 0.0)
         h = np.minimum(n[:, None], np.sqrt(n[:, None] * n[None, :])).sum(axis=1)

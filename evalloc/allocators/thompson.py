@@ -123,6 +123,7 @@ class ThompsonSampling(PriorAwareAllocator):
     def _choose_by_rule(self, rng: np.random.Generator) -> int:
         s = self._stats
         var = shared_noise_std(s) ** 2
+        precision = self._precision(var)
         need = 4 * s.n_candidates + 64
         while True:
             if self._uniforms.shape[0] - self._pos < need:
@@ -136,7 +137,7 @@ class ThompsonSampling(PriorAwareAllocator):
                 s.m2,
                 s.pending,
                 self._prior_mean,
-                self._prior_precision,
+                precision,
                 var,
                 self.prior_dof,
                 _CLIP_CODE[self.clip],
@@ -166,7 +167,7 @@ class ThompsonSampling(PriorAwareAllocator):
             s.mean,
             s.m2,
             self._prior_mean,
-            self._prior_precision * var,
+            self._precision(var) * var,
             np.full(s.n_candidates, self.prior_dof / 2.0),
             np.full(s.n_candidates, self.prior_dof * var / 2.0),
         )
