@@ -1,8 +1,10 @@
 """Evaluation allocators: which candidate of a generation runs the next episode.
 
 The contract is in :mod:`evalloc.allocators.base`; each allocator of Whiteson and
-Stone (GECCO 2006) has its own module. :data:`ALLOCATORS` maps short names to classes
-so that a command line or a config file can name them::
+Stone (GECCO 2006) has its own module, and so has each allocator beyond the paper
+(MOSS and Ada-UCB, the online knowledge gradient, Thompson sampling, and the Kalman
+knowledge gradient over correlated candidates). :data:`ALLOCATORS` maps short names to
+classes so that a command line or a config file can name them::
 
     alloc = make_allocator("ie", alpha=20)
     alloc = make_allocator("softmax", tau=50)
@@ -22,11 +24,26 @@ from evalloc.allocators.base import (
 )
 from evalloc.allocators.epsilon_greedy import EpsilonGreedy
 from evalloc.allocators.interval_estimation import IntervalEstimation
+from evalloc.allocators.kalman import KalmanKnowledgeGradient
+from evalloc.allocators.knowledge_gradient import KnowledgeGradient
+from evalloc.allocators.moss import MOSS, AdaUCB
 from evalloc.allocators.softmax import Softmax
+from evalloc.allocators.thompson import ThompsonSampling
 from evalloc.allocators.uniform import Uniform
 
 ALLOCATORS: dict[str, type[EvaluationAllocator]] = {
-    cls.name: cls for cls in (Uniform, EpsilonGreedy, Softmax, IntervalEstimation)
+    cls.name: cls
+    for cls in (
+        Uniform,
+        EpsilonGreedy,
+        Softmax,
+        IntervalEstimation,
+        MOSS,
+        AdaUCB,
+        KnowledgeGradient,
+        ThompsonSampling,
+        KalmanKnowledgeGradient,
+    )
 }
 
 
@@ -82,13 +99,18 @@ def _describe(p: inspect.Parameter) -> str:
 
 __all__ = [
     "ALLOCATORS",
+    "MOSS",
+    "AdaUCB",
     "EpsilonGreedy",
     "Estimates",
     "EvaluationAllocator",
     "IntervalEstimation",
+    "KalmanKnowledgeGradient",
+    "KnowledgeGradient",
     "Prior",
     "RunningStats",
     "Softmax",
+    "ThompsonSampling",
     "Uniform",
     "WarmUpAllocator",
     "allocator_params",
