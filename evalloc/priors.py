@@ -39,7 +39,6 @@ from evalloc.allocators.base import (
     Estimates,
     EvaluationAllocator,
     Prior,
-    RunningStats,
     real_parameter,
 )
 
@@ -209,22 +208,6 @@ class CorrelatedPrior(Prior):
 # --------------------------------------------------------- allocators that use priors
 
 
-def shared_noise_std(s: RunningStats) -> float:
-    """The generation's noise scale: the pooled within-candidate standard deviation.
-
-    ``sqrt(sum m2 / sum (count - 1))``; before any candidate has two episodes, the
-    sample standard deviation of the first-episode returns across candidates (the same
-    fallback as interval estimation uses); 0 with fewer than two returns. Scales with
-    the returns: an affine change ``a r + b`` (a > 0) multiplies it by ``a``.
-    """
-    pooled = s.pooled_std()
-    if not math.isnan(pooled):
-        return pooled
-    if s.n_observed < 2:
-        return 0.0
-    return float(np.std(s.mean[s.count > 0], ddof=1))
-
-
 def warm_up_order(prior: Prior | None, n_candidates: int, skip_z: float | None) -> np.ndarray:
     """Which candidates get a mandatory first episode, in the order they get it.
 
@@ -264,7 +247,7 @@ class PriorAwareAllocator(EvaluationAllocator):
 
     Prior as pseudo-observations: candidate i's prior ``N(m_i, s_i^2)`` is worth
     ``n0_i = sigma^2 / s_i^2`` episodes at the generation's noise scale sigma
-    (:func:`shared_noise_std`), so its posterior mean is
+    (``RunningStats.shared_std``), so its posterior mean is
     ``(n0_i m_i + n_i xbar_i) / (n0_i + n_i)`` and its effective count ``n0_i + n_i``
     (the conjugate normal update with known variance). A prior is worth at most the
     generation's average share of episodes, ``n0_i <= budget / K``, so that the

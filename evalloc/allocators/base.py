@@ -158,6 +158,22 @@ class RunningStats:
         dof = self.spent - self.n_observed
         return math.sqrt(self.m2_total / dof) if dof > 0 else math.nan
 
+    def shared_std(self) -> float:
+        """The generation's noise scale, with fallbacks, that the index rules share.
+
+        :meth:`pooled_std` once some candidate has two episodes; before that, the sample
+        standard deviation of the first-episode returns across candidates (the spread
+        the generation has shown); 0 with fewer than two returns. Scales with the
+        returns: an affine change ``a r + b`` (a > 0) multiplies it by ``a``.
+        """
+        pooled = self.pooled_std()
+        if not math.isnan(pooled):
+            return pooled
+        # No candidate has two episodes, so each mean is that candidate's first return.
+        if self.n_observed < 2:
+            return 0.0
+        return float(np.std(self.mean[self.count > 0], ddof=1))
+
     def estimates(self) -> Estimates:
         """A snapshot of the per-candidate estimates (copies, safe to keep)."""
         count = self.count.copy()

@@ -21,7 +21,7 @@ import numba
 import numpy as np
 from scipy.stats import norm
 
-from evalloc.allocators.base import Prior, RunningStats, WarmUpAllocator, real_parameter
+from evalloc.allocators.base import Prior, WarmUpAllocator, real_parameter
 
 STD_ESTIMATES = ("pooled", "own")
 
@@ -73,7 +73,7 @@ class IntervalEstimation(WarmUpAllocator):
 
     def _choose_after_warm_up(self, rng: np.random.Generator) -> int:
         s = self._stats
-        sigma = _shared_std(s)
+        sigma = s.shared_std()
         return int(_highest_bound(s.mean, s.count, s.pending, s.m2, self.z, sigma, self._own))
 
     def upper_bounds(self) -> np.ndarray:
@@ -85,7 +85,7 @@ class IntervalEstimation(WarmUpAllocator):
         """
         s = self.stats
         seen = s.count > 0
-        sigma = np.full(s.n_candidates, _shared_std(s))
+        sigma = np.full(s.n_candidates, s.shared_std())
         if self._own:
             two = s.count > 1
             sigma[two] = np.sqrt(s.m2[two] / (s.count[two] - 1))
@@ -95,17 +95,6 @@ class IntervalEstimation(WarmUpAllocator):
 
     def __repr__(self) -> str:
         return f"IntervalEstimation(alpha={self.alpha}, std_estimate={self.std_estimate!r})"
-
-
-def _shared_std(s: RunningStats) -> float:
-    """The pooled sigma with its fallbacks (see :class:`IntervalEstimation`)."""
-    pooled = s.pooled_std()
-    if not math.isnan(pooled):
-        return pooled
-    # No candidate has two episodes, so each mean is that candidate's first return.
-    if s.n_observed < 2:
-        return 0.0
-    return float(np.std(s.mean[s.count > 0], ddof=1))
 
 
 @numba.njit(cache=True)

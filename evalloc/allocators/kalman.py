@@ -18,7 +18,7 @@ mean with noise variance ``R / n_i`` (their sufficient statistic), so ``update_e
 episodes cost one O(K^3) update instead of ``update_every`` of them.
 
 Noise and prior scale are empirical: ``R`` is the generation's pooled within-candidate
-variance (:func:`evalloc.priors.shared_noise_std`), and candidates without a prior of
+variance (``RunningStats.shared_std``), and candidates without a prior of
 their own get, after the warm-up, the mean of the evaluated candidates' means as prior
 mean and their spread as prior std (the correlation is kept). When the pooled variance
 has moved by more than 25% since the filter was built, it is rebuilt from the prior
@@ -43,7 +43,7 @@ from filterpy.kalman import KalmanFilter
 
 from evalloc.allocators.base import Prior, real_parameter
 from evalloc.allocators.knowledge_gradient import kg_argmax_gaussian
-from evalloc.priors import PriorAwareAllocator, check_psd, shared_noise_std
+from evalloc.priors import PriorAwareAllocator, check_psd
 
 _REBUILD_RATIO = 1.25  # rebuild when the pooled variance moved by more than this factor
 
@@ -183,7 +183,7 @@ class KalmanKnowledgeGradient(PriorAwareAllocator):
     def _noise_var(self) -> float:
         if self.noise_std is not None:
             return self.noise_std**2
-        sigma = shared_noise_std(self._stats)
+        sigma = self._stats.shared_std()
         if sigma > 0.0:
             return sigma * sigma
         # No spread yet: a tiny positive noise keeps the filter defined.

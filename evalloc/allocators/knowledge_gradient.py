@@ -19,7 +19,7 @@ more early in a generation and nothing at its end.
 
 Unknown variance. The paper assumes a known measurement noise sigma. Here sigma is the
 generation's pooled within-candidate standard deviation
-(:func:`evalloc.priors.shared_noise_std`, as interval estimation uses) and the belief
+(``RunningStats.shared_std``, as interval estimation uses) and the belief
 about arm i after n_i episodes is the non-informative posterior ``N(xbar_i,
 sigma^2 / n_i)``, so ``st_i = sigma / sqrt(n_i (n_i + 1))``. Every quantity then scales
 with the rewards: an affine change ``a r + b`` (a > 0) leaves the choices unchanged.
@@ -35,7 +35,7 @@ import numpy as np
 from scipy.stats import norm
 
 from evalloc.allocators.base import Prior
-from evalloc.priors import PriorAwareAllocator, shared_noise_std
+from evalloc.priors import PriorAwareAllocator
 
 _SQRT2 = math.sqrt(2.0)
 _INV_SQRT2PI = 1.0 / math.sqrt(2.0 * math.pi)
@@ -69,7 +69,7 @@ class KnowledgeGradient(PriorAwareAllocator):
 
     def _choose_by_rule(self, rng: np.random.Generator) -> int:
         s = self._stats
-        sigma = shared_noise_std(s)
+        sigma = s.shared_std()
         return int(
             _kg_argmax(
                 s.mean,
@@ -91,7 +91,7 @@ class KnowledgeGradient(PriorAwareAllocator):
             (K,) float64; -inf for candidates with neither a return nor a prior.
         """
         s = self.stats
-        sigma = shared_noise_std(s)
+        sigma = s.shared_std()
         n0 = self._precision(sigma**2) * sigma**2
         eligible = (s.count > 0) | (n0 > 0)
         with np.errstate(divide="ignore", invalid="ignore"):

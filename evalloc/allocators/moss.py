@@ -11,7 +11,7 @@ arm with the highest
 where e is the horizon (here the generation's known budget), K the number of arms,
 n_i the episodes of arm i and sigma the noise scale. The theory is for 1-subgaussian
 rewards with c = 4; here sigma is the generation's pooled within-candidate standard
-deviation (:func:`evalloc.priors.shared_noise_std`, the same as interval estimation
+deviation (``RunningStats.shared_std``, the same as interval estimation
 uses), so an affine change of the rewards ``a r + b`` (a > 0) scales every index by
 ``a`` and shifts it by ``b``, and the choices do not change. Nothing is tuned to a
 domain's reward scale. Once an arm has ``e / K`` episodes its bonus is zero: MOSS
@@ -34,7 +34,7 @@ import numba
 import numpy as np
 
 from evalloc.allocators.base import Prior, real_parameter
-from evalloc.priors import PriorAwareAllocator, shared_noise_std
+from evalloc.priors import PriorAwareAllocator
 
 
 class MOSS(PriorAwareAllocator):
@@ -70,7 +70,7 @@ class MOSS(PriorAwareAllocator):
 
     def _choose_by_rule(self, rng: np.random.Generator) -> int:
         s = self._stats
-        sigma = shared_noise_std(s)
+        sigma = s.shared_std()
         return int(
             _moss_argmax(
                 s.mean,
@@ -91,7 +91,7 @@ class MOSS(PriorAwareAllocator):
             (K,) float64; -inf for candidates with neither a return nor a prior.
         """
         s = self.stats
-        sigma = shared_noise_std(s)
+        sigma = s.shared_std()
         n0 = self._precision(sigma**2) * sigma**2
         with np.errstate(divide="ignore", invalid="ignore"):
             mu = (n0 * self._prior_mean + s.count * s.mean) / (n0 + s.count)
@@ -163,7 +163,7 @@ class AdaUCB(MOSS):
 
     def _choose_by_rule(self, rng: np.random.Generator) -> int:
         s = self._stats
-        sigma = shared_noise_std(s)
+        sigma = s.shared_std()
         return int(
             _ada_argmax(
                 s.mean,
@@ -185,7 +185,7 @@ class AdaUCB(MOSS):
             (K,) float64; -inf for candidates with neither a return nor a prior.
         """
         s = self.stats
-        sigma = shared_noise_std(s)
+        sigma = s.shared_std()
         n0 = self._precision(sigma**2) * sigma**2
         eligible = (s.count > 0) | (n0 > 0)
         n = np.where(eligible, n0 + s.count + s.pending, 0.0)

@@ -55,7 +55,7 @@ import numba
 import numpy as np
 
 from evalloc.allocators.base import Prior, real_parameter
-from evalloc.priors import PriorAwareAllocator, shared_noise_std
+from evalloc.priors import PriorAwareAllocator
 
 _BLOCK = 64  # selects' worth of uniforms fetched from the generator at a time
 CLIPS = ("ada", "moss", None)
@@ -122,7 +122,7 @@ class ThompsonSampling(PriorAwareAllocator):
 
     def _choose_by_rule(self, rng: np.random.Generator) -> int:
         s = self._stats
-        var = shared_noise_std(s) ** 2
+        var = s.shared_std() ** 2
         precision = self._precision(var)
         need = 4 * s.n_candidates + 64
         while True:
@@ -161,7 +161,7 @@ class ThompsonSampling(PriorAwareAllocator):
             ``kappa_n == 0``.
         """
         s = self.stats
-        var = shared_noise_std(s) ** 2
+        var = s.shared_std() ** 2
         return normal_gamma_posterior(
             s.count,
             s.mean,
