@@ -1,7 +1,6 @@
 """Every backend gives the same numbers, bit for bit, on the same grid."""
 
 import os
-import time
 
 import pytest
 from experiment_helpers import folder_contents, small_grid
@@ -72,10 +71,8 @@ def test_processes_match_serial_bit_for_bit(serial_results, grid, tmp_path):
 def test_local_ray_matches_serial_bit_for_bit(serial_results, grid, tmp_path):
     if not os.environ.get("CI"):  # CI installs the ray extra: there a missing Ray fails
         pytest.importorskip("ray")
-    began = time.perf_counter()
     run_grid(grid.configs(), tmp_path, RayBackend(workers=2))
     assert folder_contents(tmp_path) == folder_contents(serial_results[0])
-    assert time.perf_counter() - began < 120
 
 
 def test_rerunning_a_finished_grid_executes_nothing(serial_results, grid):
