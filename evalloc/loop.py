@@ -68,7 +68,10 @@ class RunRecord:
 
     @property
     def champion_mean_return(self) -> float:
-        """The final champion's mean return over its further episodes (off-line metric)."""
+        """The final champion's mean return over its further episodes (off-line metric);
+        NaN when the run scored no further episodes."""
+        if self.champion_returns.size == 0:
+            return math.nan
         return float(self.champion_returns.mean())
 
     @property
