@@ -162,3 +162,11 @@ def test_callback_sees_every_generation():
     )
     assert [s.generation for s in seen] == [0, 1, 2]
     assert seen == record.generations
+
+
+def test_no_champion_episodes_gives_nan_champion_score():
+    domain = get_domain("mountain-car")
+    neat = make_searcher("neat", domain, population=5, rng=np.random.default_rng(0))
+    record = run_online(neat, make_allocator("uniform"), domain, 1, 10, seed=0, champion_episodes=0)
+    assert record.champion_returns.shape == (0,)
+    assert np.isnan(record.champion_mean_return)
