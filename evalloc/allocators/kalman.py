@@ -37,13 +37,16 @@ empirical-Bayes prior.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 
 from evalloc.allocators.base import Prior, real_parameter
 from evalloc.allocators.knowledge_gradient import kg_argmax_gaussian
 from evalloc.priors import PriorAwareAllocator, check_psd
+
+if TYPE_CHECKING:
+    from filterpy.kalman import KalmanFilter
 
 _REBUILD_RATIO = 1.25  # rebuild when the pooled variance moved by more than this factor
 
@@ -194,7 +197,7 @@ class KalmanKnowledgeGradient(PriorAwareAllocator):
         s = self._stats
         k = s.n_candidates
         mean, cov = self.prior_moments()
-        kf = KalmanFilter(dim_x=k, dim_z=1)
+        kf = _kalman_filter_class()(dim_x=k, dim_z=1)
         kf.x = mean.reshape(k, 1).copy()
         kf.P = cov.copy()
         r = self._noise_var()
@@ -234,6 +237,18 @@ class KalmanKnowledgeGradient(PriorAwareAllocator):
             f"KalmanKnowledgeGradient(update_every={self.update_every}, "
             f"noise_std={self.noise_std}, skip_z={self.skip_z})"
         )
+
+
+def _kalman_filter_class() -> Any:
+    """filterpy's ``KalmanFilter``, imported on first use so that the other allocators
+    work without the optional ``kalman`` extra."""
+    try:
+        from filterpy.kalman import KalmanFilter
+    except ImportError:
+        raise ImportError(
+            "the 'kalman' allocator needs filterpy: pip install 'evalloc[kalman]'"
+        ) from None
+    return KalmanFilter
 
 
 def _grouped_update(

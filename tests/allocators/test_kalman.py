@@ -127,3 +127,15 @@ def test_a_correlation_of_the_wrong_shape_is_rejected():
 def test_invalid_hyperparameters_are_rejected(kwargs, what):
     with pytest.raises(ValueError, match=what):
         KalmanKnowledgeGradient(**kwargs)
+
+
+def test_the_registry_does_not_need_filterpy():
+    """filterpy is the optional 'kalman' extra: importing the allocators must not load it."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, evalloc, evalloc.allocators, evalloc.experiments; "
+        "assert 'filterpy' not in sys.modules, 'filterpy imported'"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
