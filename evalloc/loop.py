@@ -20,6 +20,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -28,6 +29,13 @@ from evalloc.allocators.base import Estimates, EvaluationAllocator, Prior
 from evalloc.searchers.base import Searcher
 
 CHAMPION_EPISODES = 1000  # the paper's off-line evaluation (section 5)
+
+#: ``(policies, allocator, starts, rng, generation) -> (returns, choices)``: spends one
+#: generation's budget on a started allocator (see :func:`run_generation_sequentially`).
+GenerationRunner = Callable[
+    [list[Any], EvaluationAllocator, np.ndarray, np.random.Generator, int],
+    tuple[np.ndarray, np.ndarray],
+]
 
 
 @dataclass(frozen=True)
@@ -90,6 +98,7 @@ def run_online(
     champion_episodes: int = CHAMPION_EPISODES,
     callback: Callable[[GenerationSummary], None] | None = None,
     prior: Callable[[Searcher, Estimates | None], Prior | None] | None = None,
+    run_generation: GenerationRunner | None = None,
 ) -> RunRecord:
     """Run on-line policy search and record every episode.
 
@@ -108,6 +117,10 @@ def run_online(
         prior: builds each generation's prior for ``allocator.start`` from the searcher
             (after ``ask``) and the previous generation's estimates (``None`` in the
             first generation); see ``evalloc.priors``. Without it, no prior.
+        run_generation: spends one generation's episodes (after ``allocator.start``)
+            and returns their returns and choices in the order observed; by default
+            :func:`run_generation_sequentially`, one episode after another. The
+            asynchronous driver of :mod:`evalloc.parallel` plugs in its worker pool here.
 
     Returns:
         The run record.
@@ -128,6 +141,8 @@ def run_online(
         np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3)
     )
     e = int(episodes_per_generation)
+    if run_generation is None:
+        run_generation = partial(run_generation_sequentially, domain)
     returns = np.empty(generations * e)
     choices = np.empty(generations * e, dtype=np.int32)
     summaries: list[GenerationSummary] = []
@@ -142,19 +157,12 @@ def run_online(
         generation_prior = prior(searcher, previous) if prior is not None else None
         allocator.start(len(candidates), e, prior=generation_prior)
         starts = domain.draw_starts(episode_rng, e)
-        episode, select, observe = domain.episode, allocator.select, allocator.observe
         offset = g * e
-        for j in range(e):
-            i = select(allocator_rng)
-            ret = episode(policies[i], starts[j])[0]
-            if not math.isfinite(ret):
-                raise ValueError(
-                    f"episode {j} of generation {g} (candidate {i}) returned {ret}; "
-                    "returns must be finite numbers"
-                )
-            observe(i, ret)
-            returns[offset + j] = ret
-            choices[offset + j] = i
+        generation_returns, generation_choices = run_generation(
+            policies, allocator, starts, allocator_rng, g
+        )
+        returns[offset : offset + e] = generation_returns
+        choices[offset : offset + e] = generation_choices
         estimates = allocator.estimates()
         evaluated = estimates.count > 0
         best = int(np.flatnonzero(evaluated)[np.argmax(estimates.mean[evaluated])])
@@ -184,6 +192,40 @@ def run_online(
         episodes_per_generation=e,
         wall_seconds=time.perf_counter() - began,
     )
+
+
+def run_generation_sequentially(
+    domain: Any,
+    policies: list[Any],
+    allocator: EvaluationAllocator,
+    starts: np.ndarray,
+    rng: np.random.Generator,
+    generation: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The hot loop: the allocator picks, one episode runs, the allocator observes.
+
+    Returns:
+        (e,) float64 returns and (e,) int32 choices, in order, for ``e = len(starts)``.
+
+    Raises:
+        ValueError: for a non-finite return, naming the episode and candidate.
+    """
+    e = len(starts)
+    returns = np.empty(e)
+    choices = np.empty(e, dtype=np.int32)
+    episode, select, observe = domain.episode, allocator.select, allocator.observe
+    for j in range(e):
+        i = select(rng)
+        ret = episode(policies[i], starts[j])[0]
+        if not math.isfinite(ret):
+            raise ValueError(
+                f"episode {j} of generation {generation} (candidate {i}) returned {ret}; "
+                "returns must be finite numbers"
+            )
+        observe(i, ret)
+        returns[j] = ret
+        choices[j] = i
+    return returns, choices
 
 
 def evaluate_policy(

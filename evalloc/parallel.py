@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from evalloc.allocators.base import Estimates, EvaluationAllocator, Prior
-from evalloc.loop import CHAMPION_EPISODES, GenerationSummary, RunRecord, evaluate_policy
+from evalloc.loop import CHAMPION_EPISODES, RunRecord, run_online
 
 BACKENDS = ("simulated", "threads", "processes", "ray")
 
@@ -332,7 +332,7 @@ def _make_backend(
 def _drive(
     pool: WorkerPool,
     allocator: EvaluationAllocator,
-    starts: Sequence[Any],
+    starts: Sequence[Any] | np.ndarray,
     budget: int,
     rng: np.random.Generator,
     what: str,
@@ -428,55 +428,34 @@ def run_online_async(
     Returns:
         The run record.
     """
-    allocator_rng, episode_rng, champion_rng = (
-        np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3)
-    )
-    e = int(episodes_per_generation)
-    returns = np.empty(generations * e)
-    choices = np.empty(generations * e, dtype=np.int32)
-    summaries: list[GenerationSummary] = []
-    began = time.perf_counter()
-    previous: Estimates | None = None
-    best_policy: Any = None
     with WorkerPool(domain, workers, backend) as pool:
-        for g in range(generations):
-            candidates = searcher.ask()
-            policies = [searcher.policy(c) for c in candidates]
-            generation_prior = prior(searcher, previous) if prior is not None else None
-            allocator.start(len(candidates), e, prior=generation_prior)
+
+        def on_the_pool(
+            policies: list[Any],
+            allocator: EvaluationAllocator,
+            starts: np.ndarray,
+            rng: np.random.Generator,
+            generation: int,
+        ) -> tuple[np.ndarray, np.ndarray]:
             pool.load(policies)
-            starts = domain.draw_starts(episode_rng, e)
-            r, c, _, _ = _drive(pool, allocator, starts, e, allocator_rng, f"generation {g}")
-            returns[g * e : (g + 1) * e] = r
-            choices[g * e : (g + 1) * e] = c
-            estimates = allocator.estimates()
-            evaluated = estimates.count > 0
-            best = int(np.flatnonzero(evaluated)[np.argmax(estimates.mean[evaluated])])
-            best_policy = policies[best]
-            searcher.tell(estimates)
-            previous = estimates
-            summaries.append(
-                GenerationSummary(
-                    generation=g,
-                    mean_return=float(r.mean()),
-                    best_estimate=float(estimates.mean[best]),
-                    best_index=best,
-                    counts=estimates.count.copy(),
-                    info=dict(searcher.info()),
-                    wall_seconds=time.perf_counter() - began,
-                )
+            returns, choices, _, _ = _drive(
+                pool, allocator, starts, len(starts), rng, f"generation {generation}"
             )
-    champion_returns = evaluate_policy(domain, best_policy, champion_episodes, champion_rng)
-    return RunRecord(
-        returns=returns,
-        choices=choices,
-        generations=summaries,
-        champion=best_policy,
-        champion_returns=champion_returns,
-        episodes_per_generation=e,
-        wall_seconds=time.perf_counter() - began,
-        config={"workers": workers, "backend": backend},
-    )
+            return returns, choices
+
+        record = run_online(
+            searcher,
+            allocator,
+            domain,
+            generations,
+            episodes_per_generation,
+            seed,
+            champion_episodes=champion_episodes,
+            prior=prior,
+            run_generation=on_the_pool,
+        )
+    record.config.update(workers=workers, backend=backend)
+    return record
 
 
 def simulate_parallel(
