@@ -295,6 +295,20 @@ class PriorAwareAllocator(EvaluationAllocator):
         s = self._stats
         return np.minimum(self._prior_precision, s.budget / s.n_candidates / noise_var)
 
+    def _shrunk_means(self, sigma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The plain-numpy posterior the index rules' references share.
+
+        Returns:
+            ``n0``, (K,) the prior's worth in episodes of noise std ``sigma``; ``mu``,
+            (K,) the means shrunk toward the prior (NaN where neither exists); and
+            ``eligible``, (K,) bool, candidates with a return or a prior.
+        """
+        s = self._stats
+        n0 = self._precision(sigma**2) * sigma**2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            mu = (n0 * self._prior_mean + s.count * s.mean) / (n0 + s.count)
+        return n0, mu, (s.count > 0) | (n0 > 0)
+
     def _choose(self, rng: np.random.Generator) -> int:
         c = self._cursor
         warm = self._warm

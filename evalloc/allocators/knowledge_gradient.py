@@ -92,10 +92,8 @@ class KnowledgeGradient(PriorAwareAllocator):
         """
         s = self.stats
         sigma = s.shared_std()
-        n0 = self._precision(sigma**2) * sigma**2
-        eligible = (s.count > 0) | (n0 > 0)
+        n0, mu, eligible = self._shrunk_means(sigma)
         with np.errstate(divide="ignore", invalid="ignore"):
-            mu = (n0 * self._prior_mean + s.count * s.mean) / (n0 + s.count)
             n = n0 + s.count + s.pending
             st = sigma / np.sqrt(n * (n + 1.0))
         mu = np.where(eligible, mu, -np.inf)

@@ -92,14 +92,12 @@ class MOSS(PriorAwareAllocator):
         """
         s = self.stats
         sigma = s.shared_std()
-        n0 = self._precision(sigma**2) * sigma**2
+        n0, mu, eligible = self._shrunk_means(sigma)
         with np.errstate(divide="ignore", invalid="ignore"):
-            mu = (n0 * self._prior_mean + s.count * s.mean) / (n0 + s.count)
             n = n0 + s.count + s.pending
             bonus = sigma * np.sqrt(
                 self.c * np.maximum(0.0, np.log(s.budget / (s.n_candidates * n))) / n
             )  # Eq. (9.1)
-        eligible = (s.count > 0) | (n0 > 0)
         return np.where(eligible, mu + bonus, -np.inf)
 
     def __repr__(self) -> str:
@@ -186,12 +184,10 @@ class AdaUCB(MOSS):
         """
         s = self.stats
         sigma = s.shared_std()
-        n0 = self._precision(sigma**2) * sigma**2
-        eligible = (s.count > 0) | (n0 > 0)
+        n0, mu, eligible = self._shrunk_means(sigma)
         n = np.where(eligible, n0 + s.count + s.pending, 0.0)
         h = np.minimum(n[:, None], np.sqrt(n[:, None] * n[None, :])).sum(axis=1)
         with np.errstate(divide="ignore", invalid="ignore"):
-            mu = (n0 * self._prior_mean + s.count * s.mean) / (n0 + s.count)
             bonus = sigma * np.sqrt(self.c * np.maximum(0.0, np.log(s.budget / h)) / n)
         return np.where(eligible, mu + bonus, -np.inf)
 
