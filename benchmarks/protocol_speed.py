@@ -1,12 +1,17 @@
-"""CPU seconds of one run of the paper's protocol, now and before the speed work (issue 11).
+"""CPU seconds of one run of the paper's protocol for each of the nine methods, beside
+two baselines measured in the same script.
 
 A run as in Whiteson and Stone 2006 (section 5): NEAT, population 100, 100 generations
 of 10,000 episodes, the final champion over 1,000 further episodes. For each domain and
-each of the paper's four allocators (interval estimation with its pooled and its own
-deviation), the script measures one run of the current code and one of a pinned
-earlier commit (default 653c8a5, extracted with ``git archive`` into a temporary folder),
-each in a fresh process on one thread, after numba's compilation is warmed, alternating
-the two so that both meet the same machine load. It prints per run:
+each method (the paper's four allocators, interval estimation with its own and its
+pooled deviation, and MOSS, Ada-UCB, the knowledge gradient, Thompson sampling and the
+Kalman knowledge gradient), the script measures one run in a fresh process on one
+thread, after numba's compilation is warmed, and prints its CPU time as a ratio to
+interval estimation's (``ie-own``) in the same domain and to the ``np.argmax``
+baseline: 10^6 calls of ``np.argmax`` over 100 floats (one per episode of a run), timed
+in the same worker process. With ``--baseline COMMIT`` it also runs a pinned earlier
+commit (e.g. 653c8a5, the code before issue 11, extracted with ``git archive``),
+alternating the two so that both meet the same machine load. It prints per run:
 
 - total: process CPU seconds of the run (measurement code excluded);
 - kernel: the generation's episodes alone, replayed in compiled code on the same
@@ -27,9 +32,10 @@ It also prints the physical reference, a bare compiled scheduling episode
 
 Usage::
 
-    python benchmarks/protocol_speed.py                     # full length: about 20 min
+    python benchmarks/protocol_speed.py                     # full length: about 30 min
     python benchmarks/protocol_speed.py --generations 10    # a tenth of every run
-    python benchmarks/protocol_speed.py --domains scheduling --allocators softmax
+    python benchmarks/protocol_speed.py --domains scheduling --allocators softmax ie-own
+    python benchmarks/protocol_speed.py --baseline 653c8a5  # and the code before issue 11
 """
 
 from __future__ import annotations
@@ -48,7 +54,6 @@ from typing import Any
 
 import numpy as np
 
-BASELINE = "653c8a5"  # the code before issue 11
 DOMAINS = ("mountain-car", "scheduling")
 TAU = {"mountain-car": 50.0, "scheduling": 500.0}  # the paper's softmax temperatures
 ALLOCATORS: dict[str, tuple[str, dict[str, Any]]] = {
@@ -57,7 +62,14 @@ ALLOCATORS: dict[str, tuple[str, dict[str, Any]]] = {
     "softmax": ("softmax", {}),  # tau per domain
     "ie-pooled": ("ie", {"alpha": 20.0, "std_estimate": "pooled"}),
     "ie-own": ("ie", {"alpha": 20.0, "std_estimate": "own"}),
+    "moss": ("moss", {}),
+    "ada-ucb": ("ada-ucb", {}),
+    "kg": ("kg", {}),
+    "thompson": ("thompson", {}),
+    "kalman": ("kalman", {}),
 }
+REFERENCE = "ie-own"  # the method every other is compared with, per domain
+ARGMAX_CALLS = 10**6  # one per episode of a paper-length run
 PARTS = ("kernel", "allocator", "loop", "reproduction", "networks", "other")
 RUNS_PER_METHOD = 25  # evalloc reproduce --full
 PAPER_ALLOCATORS = ("uniform", "egreedy", "softmax", "ie-own")  # the full protocol's four
@@ -154,7 +166,8 @@ def measure(spec: dict[str, Any]) -> dict[str, Any]:
             champion_episodes=champion,
             allocator_params=params,
         )
-        return build_parts(config)
+        domain, searcher, allocator, *_, loop_seed = build_parts(config)  # (old: no prior)
+        return domain, searcher, allocator, loop_seed
 
     clock = dict.fromkeys(("generations", *PARTS, "replays", "instrumented"), 0.0)
 
@@ -184,8 +197,23 @@ def measure(spec: dict[str, Any]) -> dict[str, Any]:
     def _replay(domain, policies, starts, choices, returns, rng, allocator):
         fresh = make_allocator(name, **params)
         fresh.start(len(policies), len(starts))
-        if compiled_loop:
-            two = domain_name == "mountain-car" and name == "uniform"
+        if compiled_loop and not compiled_loop.GenerationRunner(domain).supports(
+            policies, fresh, len(starts)
+        ):  # an allocator without a compiled rule: its Python select and observe
+            began = time.process_time()
+            picks = np.empty(len(starts), dtype=np.int32)
+            for j in range(len(starts)):
+                picks[j] = i = fresh.select(rng)
+                fresh.observe(i, float(returns[j]))
+            allocator_seconds = time.process_time() - began
+            began = time.process_time()
+            again = compiled_loop.replay_episodes(domain, policies, starts, choices)
+            kernel_seconds = time.process_time() - began
+        elif compiled_loop:
+            from evalloc.allocators import compiled_rule  # (the loop's rules since issue 19)
+
+            lanes = type(fresh.compiled_record()) in compiled_rule.IGNORES_RETURNS
+            two = domain_name == "mountain-car" and lanes
             began = time.process_time()
             again = compiled_loop.replay_episodes(domain, policies, starts, choices, two)
             kernel_seconds = time.process_time() - began
@@ -217,6 +245,9 @@ def measure(spec: dict[str, Any]) -> dict[str, Any]:
         compiled = compiled_loop.GenerationRunner
 
         class Instrumented(compiled):
+            def supports(self, policies, allocator, n_episodes):
+                return True  # every generation comes here; the real class decides
+
             def __call__(self, policies, allocator, starts, rng, where="the generation"):
                 return instrumented(self.domain, policies, allocator, starts, rng, where)
 
@@ -261,8 +292,21 @@ def measure(spec: dict[str, Any]) -> dict[str, Any]:
     for array in (record.returns, record.choices, record.champion_returns):
         digest.update(np.ascontiguousarray(array).tobytes())
     figures["online_mean"] = record.online_mean_return
+    figures["champion_mean"] = record.champion_mean_return
     figures["digest"] = digest.hexdigest()
+    figures["argmax"] = argmax_seconds()
     return figures
+
+
+def argmax_seconds() -> float:
+    """CPU seconds of 10^6 ``np.argmax`` calls over 100 floats: the cost of the least a
+    Python-level decision per episode can take, the runs' yardstick."""
+    x = np.random.default_rng(0).normal(size=100)
+    argmax = np.argmax
+    began = time.process_time()
+    for _ in range(ARGMAX_CALLS):
+        argmax(x)
+    return time.process_time() - began
 
 
 def bare_episode(spec: dict[str, Any]) -> dict[str, float]:
@@ -334,7 +378,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--allocators", nargs="+", default=list(ALLOCATORS), choices=list(ALLOCATORS)
     )
-    parser.add_argument("--baseline", default=BASELINE, help="git commit to compare with")
+    parser.add_argument("--baseline", default=None, help="a git commit to compare with")
     parser.add_argument("--worker", nargs=2, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.worker:
@@ -346,7 +390,9 @@ def main(argv: list[str] | None = None) -> None:
     print(f"load average at the start: {_load()}")
     results: dict[tuple[str, str, str], dict[str, Any]] = {}
     with tempfile.TemporaryDirectory() as tmp:
-        codes = {f"before ({args.baseline})": _extract(args.baseline, Path(tmp)), "now": ROOT}
+        codes = {"now": ROOT}
+        if args.baseline:
+            codes[f"before ({args.baseline})"] = _extract(args.baseline, Path(tmp))
         for label, code in codes.items():
             bare = _in_worker(code, "bare", {"episodes": 2000})
             for network, us in bare.items():
@@ -367,20 +413,43 @@ def main(argv: list[str] | None = None) -> None:
                 }
                 for label, code in codes.items():
                     results[domain, short, label] = _in_worker(code, "run", spec)
-                _print_pair(domain, short, results, list(codes))
+                _print_runs(domain, short, results, list(codes))
+    _print_ratios(args, results)
     _print_projection(args, results, list(codes))
     print(f"load average at the end: {_load()}")
 
 
-def _print_pair(domain: str, short: str, results: dict, labels: list[str]) -> None:
-    before, now = (results[domain, short, label] for label in labels)
-    same = "identical records" if before["digest"] == now["digest"] else "records DIFFER"
-    print(f"\n{domain}, {short}: {before['total'] / now['total']:.1f}x, {same}")
-    print(f"  {'':>14} " + " ".join(f"{p:>12}" for p in ("total", *PARTS)))
-    for label in labels:
-        row = results[domain, short, label]
+def _print_runs(domain: str, short: str, results: dict, labels: list[str]) -> None:
+    rows = [results[domain, short, label] for label in labels]
+    print(f"\n{domain}, {short}:", end="")
+    if len(rows) == 2:
+        same = "identical records" if rows[0]["digest"] == rows[1]["digest"] else "records DIFFER"
+        print(f" {rows[1]['total'] / rows[0]['total']:.1f}x faster than before, {same}", end="")
+    print(f"\n  {'':>14} " + " ".join(f"{p:>12}" for p in ("total", *PARTS)))
+    for label, row in zip(labels, rows, strict=True):
         cells = " ".join(f"{row[p]:12.2f}" for p in ("total", *PARTS))
-        print(f"  {label:>14} {cells}   (CPU s; on-line mean {row['online_mean']:.1f})")
+        print(
+            f"  {label:>14} {cells}   (CPU s; on-line mean {row['online_mean']:.2f}, "
+            f"champion {row['champion_mean']:.2f})"
+        )
+
+
+def _print_ratios(args: argparse.Namespace, results: dict) -> None:
+    """Every run's CPU time over ie-own's in its domain and over the argmax baseline
+    (scaled to a paper-length run's 10^6 episodes)."""
+    print(f"\nratios, now (runs of {args.generations} x {args.episodes} episodes):")
+    print(f"  {'':>24} {'s CPU':>9} {'/ ' + REFERENCE:>10} {'/ argmax':>9}")
+    for domain in args.domains:
+        reference = results.get((domain, REFERENCE, "now"))
+        for short in args.allocators:
+            row = results[domain, short, "now"]
+            episodes = args.generations * args.episodes
+            argmax = row["argmax"] * episodes / ARGMAX_CALLS
+            versus = f"{row['total'] / reference['total']:10.2f}" if reference else " " * 10
+            print(
+                f"  {domain + ', ' + short:>24} {row['total']:9.2f} {versus} "
+                f"{row['total'] / argmax:9.2f}"
+            )
 
 
 def _print_projection(args: argparse.Namespace, results: dict, labels: list[str]) -> None:

@@ -27,7 +27,7 @@ import inspect
 import math
 import operator
 from abc import ABCMeta, abstractmethod
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numba
 import numpy as np
@@ -39,6 +39,25 @@ from evalloc.core.records import Estimates, Prior
 #: sampling, the Kalman filter) compute on standardized returns: squares of 1e50 and
 #: their sums stay far inside float64.
 WIDE = 1e50
+
+# Slots of StatsRecord.counters.
+SPENT, N_PENDING, N_OBSERVED, EXTREME = 0, 1, 2, 3
+AFTER_WARM_UP = -1  # warm_up_pick's answer: the warm-up is over, the rule decides
+
+
+class StatsRecord(NamedTuple):
+    """:class:`RunningStats` as one record of arrays, the part of every allocator's
+    state that compiled rules read (:mod:`evalloc.allocators.compiled_rule`). The
+    arrays are the statistics' own: nothing is copied, nothing needs writing back."""
+
+    count: np.ndarray  # (K,) int64: episodes observed per candidate
+    mean: np.ndarray  # (K,) float64: sample mean per candidate (0 where count == 0)
+    m2: np.ndarray  # (K,) float64: sum of squared deviations, times m2_scale ** 2
+    pending: np.ndarray  # (K,) int64: picks not yet observed
+    totals: np.ndarray  # (2,) float64: [m2.sum(), m2_scale]
+    counters: np.ndarray  # (4,) int64: [spent, n_pending, n_observed, extreme (0 or 1)]
+    shared: np.ndarray  # (1,) float64: shared_std() handed in by Python once, else NaN
+    budget: int  # episodes this generation may use
 
 
 class RunningStats:
@@ -76,14 +95,59 @@ class RunningStats:
         self.m2 = np.zeros(n_candidates, dtype=np.float64)
         self.pending = np.zeros(n_candidates, dtype=np.int64)
         self.budget = budget
-        self.spent = 0
-        self.n_pending = 0
-        self.n_observed = 0
         # [m2.sum(), m2_scale] in one array so that the kernel updates them.
         # m2.sum() is kept incrementally: a sum of non-negative Welford increments, so
         # nothing is lost to cancellation.
         self._totals = np.array([0.0, 1.0])
-        self.extreme = False
+        # spent, n_pending, n_observed and extreme in one array, so that compiled rules
+        # update the same state the Python methods read (no copy to write back).
+        self._counters = np.zeros(4, dtype=np.int64)
+        self.record = StatsRecord(
+            self.count,
+            self.mean,
+            self.m2,
+            self.pending,
+            self._totals,
+            self._counters,
+            np.full(1, math.nan),
+            budget,
+        )
+
+    @property
+    def spent(self) -> int:
+        """Episodes observed so far."""
+        return int(self._counters[SPENT])
+
+    @spent.setter
+    def spent(self, value: int) -> None:
+        self._counters[SPENT] = value
+
+    @property
+    def n_pending(self) -> int:
+        """Picks in flight, ``pending.sum()``."""
+        return int(self._counters[N_PENDING])
+
+    @n_pending.setter
+    def n_pending(self, value: int) -> None:
+        self._counters[N_PENDING] = value
+
+    @property
+    def n_observed(self) -> int:
+        """Candidates with ``count >= 1``."""
+        return int(self._counters[N_OBSERVED])
+
+    @n_observed.setter
+    def n_observed(self, value: int) -> None:
+        self._counters[N_OBSERVED] = value
+
+    @property
+    def extreme(self) -> bool:
+        """Whether a return beyond :data:`WIDE` in magnitude was observed."""
+        return bool(self._counters[EXTREME])
+
+    @extreme.setter
+    def extreme(self, value: bool) -> None:
+        self._counters[EXTREME] = bool(value)
 
     @property
     def m2_total(self) -> float:
@@ -99,7 +163,8 @@ class RunningStats:
     @property
     def remaining(self) -> int:
         """Episodes not yet spent or in flight: ``budget - spent - n_pending``."""
-        return self.budget - self.spent - self.n_pending
+        counters = self._counters
+        return self.budget - int(counters[SPENT]) - int(counters[N_PENDING])
 
     def push(self, i: int, x: float) -> None:
         """Add one return ``x`` of candidate ``i`` (no checks: the caller validated).
@@ -117,15 +182,17 @@ class RunningStats:
         increment = delta * (x - new)  # Welford: m2 += (x - old mean) (x - new mean)
         self.m2[i] = self.m2.item(i) + increment
         self._totals[0] += increment
-        self.extreme = self.extreme or abs(x) > WIDE
-        self.spent += 1
+        counters = self._counters
+        if abs(x) > WIDE:
+            counters[EXTREME] = 1
+        counters[SPENT] += 1
         if c == 1:
-            self.n_observed += 1
+            counters[N_OBSERVED] += 1
 
     def book_pick(self, i: int) -> None:
         """Count one pick of candidate ``i`` as pending (what ``select`` does)."""
         self.pending[i] += 1
-        self.n_pending += 1
+        self._counters[N_PENDING] += 1
 
     def answer_pick(self, i: int, x: float) -> bool:
         """Clear one pending pick of candidate ``i`` and add its return ``x``.
@@ -136,10 +203,11 @@ class RunningStats:
         c = _answer_pick(self.count, self.mean, self.m2, self.pending, self._totals, i, x)
         if c == 0:
             return False
-        self.spent += 1
-        self.n_pending -= 1
+        counters = self._counters
+        counters[SPENT] += 1
+        counters[N_PENDING] -= 1
         if c == 1:
-            self.n_observed += 1
+            counters[N_OBSERVED] += 1
         return True
 
     def pooled_std(self) -> float:
@@ -240,6 +308,9 @@ class EvaluationAllocator(metaclass=_CheckedConstruction):
     name: ClassVar[str]  # registry short name
     #: True for rules that evaluate every candidate once, in index order, first.
     warms_up: ClassVar[bool] = False
+    #: The NamedTuple class of the per-generation record a compiled rule runs on
+    #: (:mod:`evalloc.allocators.compiled_rule`); None: this rule runs in Python only.
+    state_type: ClassVar[type | None] = None
 
     def __init__(self) -> None:
         # An empty generation stands for "not started": its budget of 0 sends select()
@@ -297,7 +368,8 @@ class EvaluationAllocator(metaclass=_CheckedConstruction):
         if rng is not self._checked_rng:
             self._checked_rng = checks.generator(rng)
         s = self._stats
-        if s.spent + s.n_pending >= s.budget:
+        counters = s._counters
+        if counters[SPENT] + counters[N_PENDING] >= s.budget:
             if s is _NOT_STARTED:
                 raise ValueError(self._not_started("select()"))
             raise RuntimeError(
@@ -360,7 +432,7 @@ class EvaluationAllocator(metaclass=_CheckedConstruction):
                     f"the return of candidate {i} (episode {s.spent + 1} of this generation) "
                     f"is {x}; returns must be finite numbers"
                 )
-            s.extreme = True
+            s._counters[EXTREME] = 1
         if not s.answer_pick(i, x):
             raise ValueError(
                 f"candidate {i} has no pending pick; every observe() must answer a pick "
@@ -396,14 +468,29 @@ class EvaluationAllocator(metaclass=_CheckedConstruction):
             self.observe(int(i), episode_return)
         except ValueError:
             s.pending[i] -= 1  # the booking is undone: nothing was recorded
-            s.n_pending -= 1
+            s._counters[N_PENDING] -= 1
             raise
 
     def estimates(self) -> Estimates:
         """Per-candidate means, counts, standard deviations and standard errors."""
         return self.stats.estimates()
 
+    def compiled_record(self) -> Any:
+        """The started generation's record for the compiled rule registered for
+        :attr:`state_type` (:mod:`evalloc.allocators.compiled_rule`): the very arrays
+        ``select`` and ``observe`` use, so the two paths share one state. ``None`` when
+        the rule has no compiled form, before :meth:`start`, or when a subclass
+        overrides a method the compiled rule stands for (it may change the rule).
+        """
+        if self._stats is _NOT_STARTED or not _rule_is_inherited(type(self)):
+            return None
+        return self._record()
+
     # ----------------------------------------------------------- for subclasses
+    def _record(self) -> Any:
+        """The record of a rule with a :attr:`state_type` (built in :meth:`_on_start`)."""
+        return None
+
     @abstractmethod
     def _choose(self, rng: np.random.Generator) -> int:
         """The rule: which candidate next. Called only with budget left."""
@@ -443,26 +530,19 @@ class WarmUpAllocator(EvaluationAllocator):
 
     def _on_start(self, prior: Prior | None) -> None:
         self._warm = self._warm_up_order(prior)
-        self._cursor = 0
+        self._cursor = np.zeros(1, dtype=np.int64)  # (1,) int64: position in _warm
 
     def _warm_up_order(self, prior: Prior | None) -> np.ndarray:
         """(m,) int64: the candidates that get a first episode, in the order they get it."""
         return np.arange(self._stats.n_candidates, dtype=np.int64)
 
     def _choose(self, rng: np.random.Generator) -> int:
-        c = self._cursor
-        warm = self._warm
         s = self._stats
-        if c < warm.shape[0] or s.spent == 0:
-            # Algorithm 2/3, line 3: the next candidate of the list with no episode yet
-            # (one given an episode through record() is passed over).
-            while c < warm.shape[0] and s.count[warm[c]] + s.pending[warm[c]] > 0:
-                c += 1
-            if c >= warm.shape[0] and s.spent > 0:
-                self._cursor = c
-                return self._choose_after_warm_up(rng)
-            self._cursor = c + 1
-            return int(warm[c % warm.shape[0]])
+        if self._cursor[0] < self._warm.shape[0] or s._counters[SPENT] == 0:
+            # Algorithm 2/3, line 3, compiled: the same code as the compiled rules'
+            i = warm_up_pick(s.record, self._warm, self._cursor)
+            if i != AFTER_WARM_UP:
+                return int(i)
         return self._choose_after_warm_up(rng)
 
     @abstractmethod
@@ -471,6 +551,56 @@ class WarmUpAllocator(EvaluationAllocator):
 
 
 _NOT_STARTED = RunningStats(0, 0)
+
+# What a compiled rule stands for: a subclass overriding any of these without declaring
+# its own state_type has changed the rule, and runs in Python.
+_RULE_METHODS = (
+    "select",
+    "observe",
+    "_choose",
+    "_choose_after_warm_up",
+    "_on_start",
+    "_on_observe",
+    "_warm_up_order",
+    "_record",
+)
+_INHERITED: dict[type, bool] = {}
+
+
+def _rule_is_inherited(cls: type) -> bool:
+    """Whether ``cls`` runs the compiled rule of the class that declared its state_type."""
+    known = _INHERITED.get(cls)
+    if known is None:
+        owner = next((c for c in cls.__mro__ if "state_type" in vars(c)), None)
+        known = (
+            owner is not None
+            and getattr(owner, "state_type", None) is not None
+            and all(getattr(cls, m, None) is getattr(owner, m, None) for m in _RULE_METHODS)
+        )
+        _INHERITED[cls] = known
+    return known
+
+
+@numba.njit(cache=True)
+def warm_up_pick(stats: Any, warm: np.ndarray, cursor: np.ndarray) -> int:
+    """The warm-up of :class:`WarmUpAllocator` (Algorithms 2 and 3, lines 3-4) over a
+    :class:`StatsRecord`, for its Python ``_choose`` and the compiled rules alike: the
+    next candidate of ``warm`` with no episode and no pending pick (one given an episode
+    through ``record()`` is passed over), round robin over ``warm`` while no return has
+    arrived, or :data:`AFTER_WARM_UP`. ``cursor`` (1,) int64 is the position in ``warm``.
+    """
+    c = cursor[0]
+    m = warm.shape[0]
+    spent = stats.counters[SPENT]
+    if not (c < m or spent == 0):
+        return AFTER_WARM_UP
+    while c < m and stats.count[warm[c]] + stats.pending[warm[c]] > 0:
+        c += 1
+    if c >= m and spent > 0:
+        cursor[0] = c
+        return AFTER_WARM_UP
+    cursor[0] = c + 1
+    return warm[c % m]
 
 
 def _index_and_return(i: Any, episode_return: Any) -> tuple[int, float]:

@@ -7,10 +7,22 @@ generation. The paper uses epsilon = 0.25 in both of its domains.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
+import numba
 import numpy as np
 
-from evalloc.allocators.base import EvaluationAllocator, Prior
+from evalloc.allocators import compiled_rule
+from evalloc.allocators.base import N_OBSERVED, EvaluationAllocator, Prior, StatsRecord
 from evalloc.core import checks
+
+
+class EpsilonGreedyState(NamedTuple):
+    """The per-generation record of :class:`EpsilonGreedy`."""
+
+    stats: StatsRecord  # the generation's statistics
+    score: np.ndarray  # (K,) float64: the mean where a return is known, -inf elsewhere
+    epsilon: float  # the chance of a random pick
 
 
 class EpsilonGreedy(EvaluationAllocator):
@@ -29,6 +41,7 @@ class EpsilonGreedy(EvaluationAllocator):
     """
 
     name = "egreedy"
+    state_type = EpsilonGreedyState
 
     def __init__(self, epsilon: float = 0.25) -> None:
         super().__init__()
@@ -41,6 +54,10 @@ class EpsilonGreedy(EvaluationAllocator):
         # The mean where a return is known, -inf elsewhere: argmax over it is the
         # exploitation step, with unevaluated candidates never chosen.
         self._score = np.full(self._n, -np.inf)
+        self._state = EpsilonGreedyState(self._stats.record, self._score, self.epsilon)
+
+    def _record(self) -> EpsilonGreedyState:
+        return self._state
 
     def _on_observe(self, i: int, x: float) -> None:
         self._score[i] = self._stats.mean[i]
@@ -54,3 +71,20 @@ class EpsilonGreedy(EvaluationAllocator):
 
     def __repr__(self) -> str:
         return f"EpsilonGreedy(epsilon={self.epsilon})"
+
+
+@numba.njit(cache=True)
+def _choose_compiled(state: EpsilonGreedyState, rng: np.random.Generator) -> int:
+    """:meth:`EpsilonGreedy._choose`: the same draws from the same generator, in order."""
+    n = state.score.shape[0]
+    if rng.random() < state.epsilon or state.stats.counters[N_OBSERVED] == 0:
+        return min(int(rng.random() * n), n - 1)
+    return np.argmax(state.score)
+
+
+@numba.njit(cache=True)
+def _observe_compiled(state: EpsilonGreedyState, i: int, x: float) -> None:
+    state.score[i] = state.stats.mean[i]
+
+
+compiled_rule.register(EpsilonGreedyState, _choose_compiled, _observe_compiled)

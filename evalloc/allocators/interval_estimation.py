@@ -19,15 +19,27 @@ before; a variant).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
 from scipy.stats import norm
 
-from evalloc.allocators.base import Prior, WarmUpAllocator
+from evalloc.allocators import compiled_rule
+from evalloc.allocators.base import AFTER_WARM_UP, Prior, StatsRecord, WarmUpAllocator
 from evalloc.core import checks
 
 STD_ESTIMATES = ("own", "pooled")
+
+
+class IntervalEstimationState(NamedTuple):
+    """The per-generation record of :class:`IntervalEstimation`."""
+
+    stats: StatsRecord  # the generation's statistics
+    warm: np.ndarray  # (K,) int64: the warm-up order
+    cursor: np.ndarray  # (1,) int64: position in warm
+    z: float  # the bound's width in standard errors
+    own: bool  # sigma(p) from p's own returns (else the pooled value)
 
 
 class IntervalEstimation(WarmUpAllocator):
@@ -60,6 +72,7 @@ class IntervalEstimation(WarmUpAllocator):
     """
 
     name = "ie"
+    state_type = IntervalEstimationState
 
     def __init__(self, alpha: float = 20.0, std_estimate: str = "own") -> None:
         super().__init__()
@@ -80,6 +93,12 @@ class IntervalEstimation(WarmUpAllocator):
     def _on_start(self, prior: Prior | None) -> None:
         super()._on_start(prior)
         self._own = self.std_estimate == "own"
+        self._state = IntervalEstimationState(
+            self._stats.record, self._warm, self._cursor, self.z, self._own
+        )
+
+    def _record(self) -> IntervalEstimationState:
+        return self._state
 
     def _choose_after_warm_up(self, rng: np.random.Generator) -> int:
         s = self._stats
@@ -134,3 +153,25 @@ def _highest_bound(
             best = i
             best_bound = bound
     return best
+
+
+@numba.njit(cache=True)
+def _choose_compiled(state: IntervalEstimationState, rng: np.random.Generator) -> int:
+    stats = state.stats
+    i = compiled_rule.warm_up_pick(stats, state.warm, state.cursor)
+    if i != AFTER_WARM_UP:
+        return i
+    sigma = compiled_rule.shared_std(stats)
+    if sigma < 0.0:
+        return compiled_rule.ASK_SHARED_STD
+    return _highest_bound(
+        stats.mean, stats.count, stats.pending, stats.m2, stats.totals[1], state.z, sigma, state.own
+    )
+
+
+@numba.njit(cache=True)
+def _observe_compiled(state: IntervalEstimationState, i: int, x: float) -> None:
+    pass  # the statistics are all the rule reads
+
+
+compiled_rule.register(IntervalEstimationState, _choose_compiled, _observe_compiled)

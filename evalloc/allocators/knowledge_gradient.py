@@ -29,16 +29,34 @@ A :class:`~evalloc.allocators.base.Prior` adds ``sigma^2 / prior_std^2`` pseudo-
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
 from scipy.stats import norm
 
-from evalloc.allocators.base import Prior
-from evalloc.allocators.prior_aware import PriorAwareAllocator, standardized
+from evalloc.allocators import compiled_rule
+from evalloc.allocators.base import AFTER_WARM_UP, N_PENDING, SPENT, Prior, StatsRecord
+from evalloc.allocators.prior_aware import (
+    PriorAwareAllocator,
+    PriorRecord,
+    standardized,
+    usual_pick,
+)
 
 _SQRT2 = math.sqrt(2.0)
 _INV_SQRT2PI = 1.0 / math.sqrt(2.0 * math.pi)
+
+
+class KnowledgeGradientState(NamedTuple):
+    """The per-generation record of :class:`KnowledgeGradient`."""
+
+    stats: StatsRecord  # the generation's statistics
+    warm: np.ndarray  # (m,) int64: the warm-up order
+    cursor: np.ndarray  # (1,) int64: position in warm
+    prior: PriorRecord  # the generation's prior (zeros without one)
+    mu: np.ndarray  # (K,) float64: scratch, posterior means
+    n: np.ndarray  # (K,) float64: scratch, effective counts
 
 
 class KnowledgeGradient(PriorAwareAllocator):
@@ -57,6 +75,7 @@ class KnowledgeGradient(PriorAwareAllocator):
     """
 
     name = "kg"
+    state_type = KnowledgeGradientState
 
     def __init__(self, skip_z: float | None = 2.0) -> None:
         super().__init__(skip_z=skip_z)
@@ -66,6 +85,12 @@ class KnowledgeGradient(PriorAwareAllocator):
         k = self._stats.n_candidates
         self._mu = np.empty(k)  # scratch for the kernel
         self._n = np.empty(k)
+        self._state = KnowledgeGradientState(
+            self._stats.record, self._warm, self._cursor, self._prior_record, self._mu, self._n
+        )
+
+    def _record(self) -> KnowledgeGradientState:
+        return self._state
 
     def _choose_after_warm_up(self, rng: np.random.Generator) -> int:
         s = self._stats
@@ -219,3 +244,22 @@ def _kg_argmax(
             best = i
             best_index = index
     return best
+
+
+@numba.njit(cache=True)
+def _choose_compiled(state: KnowledgeGradientState, rng: np.random.Generator) -> int:
+    s = state.stats
+    i, sigma, precision = usual_pick(s, state.warm, state.cursor, state.prior)
+    if i != AFTER_WARM_UP:
+        return i
+    horizon = float(max(s.budget - s.counters[SPENT] - s.counters[N_PENDING] - 1, 0))
+    return _kg_argmax(s.mean, s.count, s.pending, 0.0, 1.0, state.prior.mean, precision, sigma,
+                      horizon, state.mu, state.n)  # fmt: skip
+
+
+@numba.njit(cache=True)
+def _observe_compiled(state: KnowledgeGradientState, i: int, x: float) -> None:
+    pass  # the statistics are all the rule reads
+
+
+compiled_rule.register(KnowledgeGradientState, _choose_compiled, _observe_compiled)

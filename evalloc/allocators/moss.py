@@ -29,13 +29,41 @@ so they are told apart instead of being settled by a coin flip.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
 
-from evalloc.allocators.base import Prior
-from evalloc.allocators.prior_aware import PriorAwareAllocator, standardized
+from evalloc.allocators import compiled_rule
+from evalloc.allocators.base import AFTER_WARM_UP, Prior, StatsRecord
+from evalloc.allocators.prior_aware import (
+    PriorAwareAllocator,
+    PriorRecord,
+    standardized,
+    usual_pick,
+)
 from evalloc.core import checks
+
+
+class MOSSState(NamedTuple):
+    """The per-generation record of :class:`MOSS`."""
+
+    stats: StatsRecord  # the generation's statistics
+    warm: np.ndarray  # (m,) int64: the warm-up order
+    cursor: np.ndarray  # (1,) int64: position in warm
+    prior: PriorRecord  # the generation's prior (zeros without one)
+    c: float  # the exploration constant
+
+
+class AdaUCBState(NamedTuple):
+    """The per-generation record of :class:`AdaUCB`."""
+
+    stats: StatsRecord  # the generation's statistics
+    warm: np.ndarray  # (m,) int64: the warm-up order
+    cursor: np.ndarray  # (1,) int64: position in warm
+    prior: PriorRecord  # the generation's prior (zeros without one)
+    c: float  # the exploration constant
+    n: np.ndarray  # (K,) float64: scratch, effective counts
 
 
 class MOSS(PriorAwareAllocator):
@@ -59,10 +87,19 @@ class MOSS(PriorAwareAllocator):
     """
 
     name = "moss"
+    state_type: type = MOSSState
 
     def __init__(self, c: float = 0.25, skip_z: float | None = 2.0) -> None:
         super().__init__(skip_z=skip_z)
         self.c = checks.real(c, "c", low=0.0, low_open=True, why="MOSS's exploration constant")
+
+    def _on_start(self, prior: Prior | None) -> None:
+        super()._on_start(prior)
+        s = self._stats
+        self._state = MOSSState(s.record, self._warm, self._cursor, self._prior_record, self.c)
+
+    def _record(self) -> MOSSState | AdaUCBState:
+        return self._state
 
     def _choose_after_warm_up(self, rng: np.random.Generator) -> int:
         s = self._stats
@@ -155,6 +192,7 @@ class AdaUCB(MOSS):
     """
 
     name = "ada-ucb"
+    state_type = AdaUCBState
 
     def __init__(self, c: float = 0.3, skip_z: float | None = 2.0) -> None:
         super().__init__(c=c, skip_z=skip_z)
@@ -162,6 +200,13 @@ class AdaUCB(MOSS):
     def _on_start(self, prior: Prior | None) -> None:
         super()._on_start(prior)
         self._n = np.empty(self._stats.n_candidates)  # scratch for the kernel
+        s = self._stats
+        self._ada_state = AdaUCBState(
+            s.record, self._warm, self._cursor, self._prior_record, self.c, self._n
+        )
+
+    def _record(self) -> AdaUCBState:
+        return self._ada_state
 
     def _choose_after_warm_up(self, rng: np.random.Generator) -> int:
         s = self._stats
@@ -245,3 +290,34 @@ def _ada_argmax(
             best = i
             best_index = index
     return best
+
+
+@numba.njit(cache=True)
+def _moss_choose(state: MOSSState, rng: np.random.Generator) -> int:
+    s = state.stats
+    i, sigma, precision = usual_pick(s, state.warm, state.cursor, state.prior)
+    if i != AFTER_WARM_UP:
+        return i
+    horizon = float(s.budget)
+    return _moss_argmax(s.mean, s.count, s.pending, 0.0, 1.0, state.prior.mean, precision,
+                        sigma, state.c, horizon)  # fmt: skip
+
+
+@numba.njit(cache=True)
+def _ada_choose(state: AdaUCBState, rng: np.random.Generator) -> int:
+    s = state.stats
+    i, sigma, precision = usual_pick(s, state.warm, state.cursor, state.prior)
+    if i != AFTER_WARM_UP:
+        return i
+    horizon = float(s.budget)
+    return _ada_argmax(s.mean, s.count, s.pending, 0.0, 1.0, state.prior.mean, precision,
+                       sigma, state.c, horizon, state.n)  # fmt: skip
+
+
+@numba.njit(cache=True)
+def _observe_compiled(state: MOSSState | AdaUCBState, i: int, x: float) -> None:
+    pass  # the statistics are all the rule reads
+
+
+compiled_rule.register(MOSSState, _moss_choose, _observe_compiled)
+compiled_rule.register(AdaUCBState, _ada_choose, _observe_compiled)

@@ -12,13 +12,25 @@ from __future__ import annotations
 
 import math
 import sys
+from typing import Any, NamedTuple
 
 import numba
 import numpy as np
 
-from evalloc.allocators.base import WIDE, WarmUpAllocator
+from evalloc.allocators import compiled_rule
+from evalloc.allocators.base import AFTER_WARM_UP, EXTREME, WIDE, WarmUpAllocator
 from evalloc.core import checks
 from evalloc.core.records import Prior
+
+
+class PriorRecord(NamedTuple):
+    """The prior part of a prior-aware rule's record (:mod:`evalloc.allocators.compiled_rule`)."""
+
+    mean: np.ndarray  # (K,) float64: prior means, 0 where none
+    precision: np.ndarray  # (K,) float64: 1 / prior std ** 2, 0 where none
+    capped: np.ndarray  # (K,) float64: scratch, precision capped at budget / K pseudo-episodes
+    given: bool  # whether the generation has a prior
+    extreme: bool  # prior means or stds beyond WIDE: the Python rules standardize
 
 
 def warm_up_order(prior: Prior | None, n_candidates: int, skip_z: float | None) -> np.ndarray:
@@ -124,6 +136,13 @@ class PriorAwareAllocator(WarmUpAllocator):
             self._prior_std = np.where(known, std, np.inf)
             wide = np.concatenate([np.abs(prior.mean[known]), std[known], 1.0 / std[known]])
             self._prior_extreme = bool(wide.size) and float(wide.max()) > WIDE
+        self._prior_record = PriorRecord(
+            self._prior_mean,
+            self._prior_precision,
+            np.empty(k),
+            prior is not None,
+            self._prior_extreme,
+        )
 
     def _precision(self, noise_var: float) -> np.ndarray:
         """(K,) prior precisions, capped at ``budget / K`` pseudo-episodes of noise
@@ -192,3 +211,31 @@ class PriorAwareAllocator(WarmUpAllocator):
         with np.errstate(divide="ignore", invalid="ignore"):
             mu = (n0 * self._prior_mean + s.count * s.mean) / (n0 + s.count)
         return n0, mu, (s.count > 0) | (n0 > 0)
+
+
+@numba.njit(cache=True, inline="always")
+def usual_pick(stats: Any, warm: np.ndarray, cursor: np.ndarray, prior: PriorRecord) -> Any:
+    """The compiled prelude of the prior-aware rules: ``(pick, sigma, precision)``.
+
+    ``pick`` is the warm-up's candidate, :data:`~evalloc.allocators.compiled_rule.
+    ASK_SHARED_STD`, :data:`~evalloc.allocators.compiled_rule.FALLBACK` (returns or
+    priors outside the usual range, where the Python rules standardize them:
+    :meth:`PriorAwareAllocator._scaled`), or :data:`~evalloc.allocators.base.
+    AFTER_WARM_UP`: then the rule decides with the noise scale ``sigma`` and the prior
+    precisions capped as :meth:`PriorAwareAllocator._precision` caps them.
+    """
+    i = compiled_rule.warm_up_pick(stats, warm, cursor)
+    if i != AFTER_WARM_UP:
+        return i, 0.0, prior.precision
+    sigma = compiled_rule.shared_std(stats)
+    if sigma < 0.0:
+        return compiled_rule.ASK_SHARED_STD, 0.0, prior.precision
+    if stats.counters[EXTREME] != 0 or prior.extreme or 0.0 < sigma < 1.0 / WIDE:
+        return compiled_rule.FALLBACK, 0.0, prior.precision
+    noise_var = sigma * sigma
+    if not prior.given or noise_var <= 0.0:
+        return AFTER_WARM_UP, sigma, prior.precision
+    cap = stats.budget / stats.count.shape[0] / noise_var
+    for j in range(prior.precision.shape[0]):
+        prior.capped[j] = min(prior.precision[j], cap)
+    return AFTER_WARM_UP, sigma, prior.capped

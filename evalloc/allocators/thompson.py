@@ -50,17 +50,45 @@ as much, an order of magnitude above the per-episode budget.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
 
-from evalloc.allocators.base import Prior
-from evalloc.allocators.prior_aware import PriorAwareAllocator, standardized
+from evalloc.allocators import compiled_rule
+from evalloc.allocators.base import AFTER_WARM_UP, Prior, StatsRecord
+from evalloc.allocators.prior_aware import (
+    PriorAwareAllocator,
+    PriorRecord,
+    standardized,
+    usual_pick,
+)
 from evalloc.core import checks
 
 _BLOCK = 64  # selects' worth of uniforms fetched from the generator at a time
 CLIPS = ("ada", "moss", None)
 _CLIP_CODE = {None: 0, "moss": 1, "ada": 2}
+
+
+class ThompsonState(NamedTuple):
+    """The per-generation record of :class:`ThompsonSampling`."""
+
+    stats: StatsRecord  # the generation's statistics
+    warm: np.ndarray  # (m,) int64: the warm-up order
+    cursor: np.ndarray  # (1,) int64: position in warm
+    prior: PriorRecord  # the generation's prior (zeros without one)
+    n: np.ndarray  # (K,) float64: scratch, effective counts
+    uniforms: np.ndarray  # (capacity,) float64: uniforms fetched from the generator
+    window: np.ndarray  # (2,) int64: [next unused uniform, uniforms held]
+    prior_dof: float  # the noise prior's degrees of freedom
+    clip: int  # 0 none, 1 MOSS's index, 2 Ada-UCB's
+    clip_c: float  # the clip index's constant
+
+
+def _needs(k: int) -> tuple[int, int]:
+    """``(need, fresh)``: uniforms a draw may use at most, and uniforms fetched per refill."""
+    need = 4 * k + 64
+    return need, _BLOCK * k + need
 
 
 class ThompsonSampling(PriorAwareAllocator):
@@ -91,6 +119,7 @@ class ThompsonSampling(PriorAwareAllocator):
     """
 
     name = "thompson"
+    state_type = ThompsonState
 
     def __init__(
         self,
@@ -114,25 +143,46 @@ class ThompsonSampling(PriorAwareAllocator):
 
     def _on_start(self, prior: Prior | None) -> None:
         super()._on_start(prior)
-        self._uniforms = np.zeros(0)
-        self._pos = 0
-        self._n = np.empty(self._stats.n_candidates)  # scratch for the kernel
+        k = self._stats.n_candidates
+        need, fresh = _needs(k)
+        self._n = np.empty(k)  # scratch for the kernel
+        # A refill keeps the fewer than `need` unused uniforms and appends `fresh` ones.
+        self._uniforms = np.zeros(need - 1 + fresh)
+        self._window = np.zeros(2, dtype=np.int64)
+        self._state = ThompsonState(
+            self._stats.record,
+            self._warm,
+            self._cursor,
+            self._prior_record,
+            self._n,
+            self._uniforms,
+            self._window,
+            self.prior_dof,
+            _CLIP_CODE[self.clip],
+            self.clip_c,
+        )
+
+    def _record(self) -> ThompsonState:
+        return self._state
 
     def _choose_after_warm_up(self, rng: np.random.Generator) -> int:
         s = self._stats
         center, inv_scale, prior_mean, precision, sigma = self._scaled(s.shared_std())
-        var = sigma**2
+        var = sigma * sigma
         # m2 holds squares times m2_scale**2; m2 * root * root is in the units above
         # (1.0 in the usual range, where m2_scale is 1).
         m2_root = inv_scale / s.m2_scale if s.extreme else 1.0
-        need = 4 * s.n_candidates + 64
+        need, fresh = _needs(s.n_candidates)
+        u, window = self._uniforms, self._window
         while True:
-            if self._uniforms.shape[0] - self._pos < need:
-                rest = self._uniforms[self._pos :]
-                fresh = rng.random(_BLOCK * s.n_candidates + need)
-                self._uniforms = np.concatenate((rest, fresh))
-                self._pos = 0
-            arm, pos = _thompson_draw(
+            pos, held = int(window[0]), int(window[1])
+            if held - pos < need:
+                rest = held - pos
+                u[:rest] = u[pos:held]
+                rng.random(out=u[rest : rest + fresh])
+                pos, held = 0, rest + fresh
+                window[:] = pos, held
+            arm, after = _thompson_draw(
                 s.mean,
                 s.count,
                 s.m2,
@@ -147,14 +197,14 @@ class ThompsonSampling(PriorAwareAllocator):
                 _CLIP_CODE[self.clip],
                 self.clip_c,
                 float(s.budget),
-                self._uniforms,
-                self._pos,
+                u[:held],
+                pos,
                 self._n,
             )
             if arm >= 0:
-                self._pos = pos
+                window[0] = after
                 return int(arm)
-            self._pos = self._uniforms.shape[0]  # ran dry (vanishingly rare): refill
+            window[0] = held  # ran dry (vanishingly rare): refill
 
     def clip_bounds(self) -> np.ndarray:
         """The index each draw is clipped at (module docstring), in plain numpy: the
@@ -427,3 +477,44 @@ def _thompson_draw(
             best = i
             best_draw = draw
     return best, pos
+
+
+@numba.njit(cache=True)
+def _choose_compiled(state: ThompsonState, rng: np.random.Generator) -> int:
+    """:meth:`ThompsonSampling._choose_after_warm_up` in the usual range: the same
+    uniforms, fetched in the same blocks (numba's ``rng.random()`` is numpy's)."""
+    s = state.stats
+    i, sigma, precision = usual_pick(s, state.warm, state.cursor, state.prior)
+    if i != AFTER_WARM_UP:
+        return i
+    var = sigma * sigma
+    k = s.count.shape[0]
+    need = 4 * k + 64
+    fresh = _BLOCK * k + need
+    u, window = state.uniforms, state.window
+    while True:
+        pos, held = window[0], window[1]
+        if held - pos < need:
+            rest = held - pos
+            for j in range(rest):  # to the front, left to right: never overwrites a source
+                u[j] = u[pos + j]
+            for j in range(fresh):
+                u[rest + j] = rng.random()
+            pos, held = 0, rest + fresh
+            window[0], window[1] = pos, held
+        arm, after = _thompson_draw(s.mean, s.count, s.m2, s.pending, 0.0, 1.0, 1.0,
+                                    state.prior.mean, precision, var, state.prior_dof,
+                                    state.clip, state.clip_c, float(s.budget), u[:held], pos,
+                                    state.n)  # fmt: skip
+        if arm >= 0:
+            window[0] = after
+            return arm
+        window[0] = held
+
+
+@numba.njit(cache=True)
+def _observe_compiled(state: ThompsonState, i: int, x: float) -> None:
+    pass  # the statistics are all the rule reads
+
+
+compiled_rule.register(ThompsonState, _choose_compiled, _observe_compiled)

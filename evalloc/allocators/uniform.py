@@ -7,9 +7,20 @@ ignores every return, so it is purely exploratory within a generation.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
+import numba
 import numpy as np
 
-from evalloc.allocators.base import EvaluationAllocator, Prior
+from evalloc.allocators import compiled_rule
+from evalloc.allocators.base import EvaluationAllocator, Prior, StatsRecord
+
+
+class UniformState(NamedTuple):
+    """The per-generation record of :class:`Uniform`."""
+
+    stats: StatsRecord  # the generation's statistics
+    cursor: np.ndarray  # (1,) int64: picks made so far (the round-robin position)
 
 
 class Uniform(EvaluationAllocator):
@@ -31,12 +42,32 @@ class Uniform(EvaluationAllocator):
     """
 
     name = "uniform"
+    state_type = UniformState
 
     def _on_start(self, prior: Prior | None) -> None:
-        self._cursor = 0
+        self._state = UniformState(self._stats.record, np.zeros(1, dtype=np.int64))
         self._n = self._stats.n_candidates
 
+    def _record(self) -> UniformState:
+        return self._state
+
     def _choose(self, rng: np.random.Generator) -> int:
-        c = self._cursor
-        self._cursor = c + 1
+        cursor = self._state.cursor
+        c = int(cursor[0])
+        cursor[0] = c + 1
         return c % self._n
+
+
+@numba.njit(cache=True)
+def _choose_compiled(state: UniformState, rng: np.random.Generator) -> int:
+    c = state.cursor[0]
+    state.cursor[0] = c + 1
+    return c % state.stats.count.shape[0]
+
+
+@numba.njit(cache=True)
+def _observe_compiled(state: UniformState, i: int, x: float) -> None:
+    pass  # round robin reads no return
+
+
+compiled_rule.register(UniformState, _choose_compiled, _observe_compiled, ignores_returns=True)

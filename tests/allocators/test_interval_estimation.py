@@ -128,8 +128,7 @@ def _past_warm_up(std_estimate, returns):
     alloc.start(len(returns), 10)
     for i, values in enumerate(returns):
         for x in values:
-            alloc.stats.push(i, x)
-    alloc._cursor = len(returns)
+            alloc.record(i, x)  # the warm-up passes over recorded candidates
     return alloc
 
 

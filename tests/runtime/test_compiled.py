@@ -1,5 +1,6 @@
 """The compiled generation loop against the readable Python loop: identical records,
-allocator states and random streams, for every allocator it compiles, in both domains."""
+allocator states and random streams, for every allocator with a compiled rule, in both
+domains."""
 
 from __future__ import annotations
 
@@ -29,6 +30,12 @@ ALLOCATORS = {
     "softmax": {"tau": 50.0},
     "ie-own": {"std_estimate": "own"},
     "ie-pooled": {"std_estimate": "pooled"},
+    "moss": {},
+    "ada-ucb": {},
+    "kg": {},
+    "thompson": {},
+    "thompson-moss": {"clip": "moss"},
+    "thompson-plain": {"clip": None},
 }
 TAU = {"mountain-car": 50.0, "scheduling": 500.0}
 
@@ -37,7 +44,7 @@ def allocator(name: str, domain_name: str) -> EvaluationAllocator:
     params = dict(ALLOCATORS[name])
     if "tau" in params:
         params["tau"] = TAU[domain_name]
-    return make_allocator(name.split("-")[0], **params)
+    return make_allocator(name if name in ("ada-ucb",) else name.split("-")[0], **params)
 
 
 def policies(domain_name: str, rng: np.random.Generator, k: int) -> list:
@@ -56,19 +63,22 @@ def policies(domain_name: str, rng: np.random.Generator, k: int) -> list:
 
 
 def allocator_state(alloc: EvaluationAllocator) -> dict:
-    s = alloc.stats
-    state = {
-        "count": s.count.copy(),
-        "mean": s.mean.copy(),
-        "m2": s.m2.copy(),
-        "pending": s.pending.copy(),
-        "m2_total": s.m2_total,
-        "scalars": (s.spent, s.n_pending, s.n_observed),
-    }
-    for name in ("_cursor", "_score", "_weights"):
-        if hasattr(alloc, name):
-            state[name] = np.copy(getattr(alloc, name))
+    """Every field of the allocator's record (its statistics included), copied; scratch
+    arrays, whose contents carry nothing between picks, left out."""
+    state: dict = {}
+
+    def walk(record: tuple, prefix: str) -> None:
+        for field, value in zip(record._fields, record, strict=True):  # type: ignore[attr-defined]
+            if hasattr(value, "_fields"):
+                walk(value, f"{prefix}{field}.")
+            elif field not in SCRATCH:
+                state[prefix + field] = np.copy(value)
+
+    walk(alloc.compiled_record(), "")
     return state
+
+
+SCRATCH = ("n", "mu", "capped")
 
 
 def run_both(domain_name: str, name: str, k: int, e: int, seed: int):
@@ -112,7 +122,9 @@ def test_one_generation_is_identical_to_the_python_loop(domain_name: str, name: 
 
 
 @pytest.mark.parametrize("domain_name", ["mountain-car", "scheduling"])
-@pytest.mark.parametrize("name", ["uniform", "egreedy", "softmax", "ie-own", "ie-pooled"])
+@pytest.mark.parametrize(
+    "name", ["uniform", "egreedy", "softmax", "ie-own", "ie-pooled", "moss", "kg", "thompson"]
+)
 def test_neat_runs_are_identical_with_and_without_the_compiled_loop(
     domain_name: str, name: str
 ) -> None:
@@ -167,19 +179,26 @@ def test_what_it_does_not_know_runs_in_python() -> None:
     nets = policies("mountain-car", np.random.default_rng(0), 4)
 
     class MyUniform(Uniform):
-        pass
+        def _choose(self, rng: np.random.Generator) -> int:
+            return super()._choose(rng)
+
+    class Named(Uniform):
+        name = "named"
 
     alloc = MyUniform()
     alloc.start(4, 40)
-    assert not runner.supports(nets, alloc, 40)  # a subclass may change the rule
+    assert not runner.supports(nets, alloc, 40)  # a subclass that may change the rule
+    named = Named()
+    named.start(4, 40)
+    assert runner.supports(nets, named, 40)  # one that does not
     plain = Uniform()
     plain.start(4, 40)
     assert runner.supports(nets, plain, 40)
     assert not runner.supports(nets, plain, 41)  # more than the budget: Python says so
     assert not runner.supports([*nets[:3], lambda obs: 0], plain, 40)
-    kg = make_allocator("kg")
-    kg.start(4, 40)
-    assert not runner.supports(nets, kg, 40)
+    kalman = make_allocator("kalman")
+    kalman.start(4, 40)
+    assert not runner.supports(nets, kalman, 40)  # no compiled rule
     assert not GenerationRunner(GymDomain("CartPole-v1")).supports(nets, plain, 40)
     # ... and still gives the reference's results and errors.
     starts = domain.draw_starts(np.random.default_rng(1), 40)
@@ -201,7 +220,7 @@ def test_replays_give_back_the_recorded_returns_and_choices(domain_name: str) ->
     """replay_episodes and replay_allocation (used by benchmarks/protocol_speed.py) split a
     generation into its episodes and its allocator, each giving the loop's record."""
     domain = get_domain(domain_name)
-    for name in ("uniform", "softmax", "ie-own"):
+    for name in ("uniform", "softmax", "ie-own", "thompson"):
         rng = np.random.default_rng(6)
         nets = policies(domain_name, rng, 10)
         alloc = allocator(name, domain_name)
@@ -221,7 +240,7 @@ def test_replays_give_back_the_recorded_returns_and_choices(domain_name: str) ->
     with pytest.raises(ValueError, match="one candidate index"):
         replay_episodes(domain, nets, starts, choices[:-1])
     with pytest.raises(ValueError, match="replay_allocation runs a started"):
-        replay_allocation(make_allocator("kg"), returns, rng)
+        replay_allocation(make_allocator("kalman"), returns, rng)
 
 
 def test_run_online_takes_the_compiled_path_only_for_one_episode_in_flight(monkeypatch) -> None:

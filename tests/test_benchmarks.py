@@ -1,0 +1,47 @@
+"""Every script under benchmarks/ runs, at a tiny size: a smoke test, not a measurement.
+
+Adding a benchmark is one line here: its file name and the arguments of a tiny run.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+TINY: dict[str, list[str]] = {
+    "allocator_comparison.py": ["bandits", "--seeds", "2", "--kalman-seeds", "2"],
+    "allocator_overhead.py": ["--generations", "1"],
+    "domain_throughput.py": ["--seconds", "0.02", "--repeats", "1"],
+    "neat_generation.py": ["--fraction", "0.01"],
+    "protocol_speed.py": ["--generations", "2", "--episodes", "150", "--champion", "10",
+                          "--population", "10", "--allocators", "ie-own", "thompson", "kalman"],  # fmt: skip
+    "reference_policies.py": ["--episodes", "5", "--kernel-episodes", "200"],
+    "validation_overhead.py": ["--generations", "1"],
+    "warm_start.py": ["--reuse-cache", "--domains", "scheduling", "--allocators", "ie", "kalman"],
+}
+
+
+def test_every_benchmark_has_a_smoke_run() -> None:
+    scripts = sorted(p.name for p in BENCHMARKS.glob("*.py") if not p.name.startswith("_"))
+    assert scripts == sorted(TINY), "add the new script to TINY with the arguments of a tiny run"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("script", sorted(TINY))
+def test_the_benchmark_runs_at_a_tiny_size(script: str) -> None:
+    env = {**os.environ, "PYTHONPATH": str(BENCHMARKS.parent), "OPENBLAS_NUM_THREADS": "1"}
+    done = subprocess.run(
+        [sys.executable, str(BENCHMARKS / script), *TINY[script]],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=BENCHMARKS.parent,
+        timeout=600,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stdout.strip(), f"{script} printed nothing"
