@@ -36,7 +36,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.stats import kendalltau
 
 from evalloc.allocators.base import EvaluationAllocator
 from evalloc.core import checks
@@ -352,6 +351,8 @@ def top_k_shortfall(true_means: np.ndarray, estimated_means: np.ndarray, k: int)
 
 def rank_agreement(true_means: np.ndarray, estimated_means: np.ndarray) -> float:
     """Kendall's tau-b (scipy) between true and estimated means, NaN estimates last."""
+    from scipy.stats import kendalltau  # here: scipy.stats takes about 0.6 s to import
+
     return float(kendalltau(true_means, _nan_last(estimated_means)).statistic)
 
 

@@ -22,7 +22,6 @@ import math
 
 import numba
 import numpy as np
-from scipy.stats import norm
 
 from evalloc.allocators.base import Prior, WarmUpAllocator
 from evalloc.core import checks
@@ -75,7 +74,12 @@ class IntervalEstimation(WarmUpAllocator):
         checks.one_of(std_estimate, "std_estimate", STD_ESTIMATES)
         self.alpha = a
         self.std_estimate = std_estimate
-        self.z = float(norm.ppf(0.5 + (100.0 - a) / 200.0))  # z((100 - alpha) / 200)
+        # scipy.special's ndtri is what scipy.stats.norm.ppf calls, so z is the same to
+        # the last bit; importing it here, not scipy.stats at module level, keeps
+        # `import evalloc.allocators` cheap (scipy.stats takes about 0.6 s to import).
+        from scipy.special import ndtri
+
+        self.z = float(ndtri(0.5 + (100.0 - a) / 200.0))  # z((100 - alpha) / 200)
 
     def _on_start(self, prior: Prior | None) -> None:
         super()._on_start(prior)

@@ -32,7 +32,6 @@ import math
 
 import numba
 import numpy as np
-from scipy.stats import norm
 
 from evalloc.allocators.base import Prior
 from evalloc.allocators.prior_aware import PriorAwareAllocator, standardized
@@ -92,6 +91,10 @@ class KnowledgeGradient(PriorAwareAllocator):
         Returns:
             (K,) float64; -inf for candidates with neither a return nor a prior.
         """
+        # Imported here: only this reference uses scipy's normal, and scipy.stats is
+        # slow to import (about 0.6 s) for a user who only runs the allocator.
+        from scipy.stats import norm
+
         s = self.stats
         sigma = s.shared_std()
         n0, mu, eligible = self._shrunk_means(sigma)

@@ -25,7 +25,6 @@ from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import numpy as np
-import scipy.stats
 import torch
 
 from evalloc import paper
@@ -263,7 +262,9 @@ class EvolutionStrategy(Searcher):
         fitness = ranked_fitness(estimates.mean, estimates.count)
         # Centered ranks in [-0.5, 0.5] (Salimans et al. 2017, section 2.2); ties, such as
         # the unevaluated candidates, share their average rank.
-        self.utility = (scipy.stats.rankdata(fitness) - 1.0) / (k - 1) - 0.5
+        from scipy.stats import rankdata  # here: scipy.stats takes about 0.6 s to import
+
+        self.utility = (rankdata(fitness) - 1.0) / (k - 1) - 0.5
         eps = self.perturbations / self.sigma
         self.gradient = self.utility @ eps / (k * self.sigma)  # Salimans et al. 2017, Algorithm 1
         ascend(self.module, self.optimizer, self.gradient)

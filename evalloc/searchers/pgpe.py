@@ -30,7 +30,6 @@ from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import numpy as np
-import scipy.stats
 import torch
 
 from evalloc import paper
@@ -188,7 +187,9 @@ class PGPE(Searcher):
             )
         fitness = ranked_fitness(estimates.mean, estimates.count)
         # Centered ranks in [-0.5, 0.5]; ties (the unevaluated candidates) share a rank.
-        self.utility = (scipy.stats.rankdata(fitness) - 1.0) / (k - 1) - 0.5
+        from scipy.stats import rankdata  # here: scipy.stats takes about 0.6 s to import
+
+        self.utility = (rankdata(fitness) - 1.0) / (k - 1) - 0.5
         eps = self.perturbations[0::2]
         u_plus, u_minus = self.utility[0::2], self.utility[1::2]
         # Symmetric sampling's gradients (Sehnke et al. 2010, section 2.3).
