@@ -30,6 +30,7 @@ FLOORS = {
     "evalloc.adapters": 4,
     "evalloc.bandits": 4,
     "evalloc.experiments": 5,
+    "evalloc.testing": 5,
     "evalloc.cli": 6,
     "evalloc": 6,  # the package's __init__ registers the domains on import
 }

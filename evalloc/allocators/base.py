@@ -246,7 +246,8 @@ class EvaluationAllocator(metaclass=_CheckedConstruction):
         # and observe() to their error branches, so the hot path needs no extra test.
         self._stats: RunningStats = _NOT_STARTED
         # The generator select() checked last: the check costs one comparison per pick.
-        self._checked_rng: np.random.Generator | None = None
+        # Not None to begin with, or select(None) would pass as already checked.
+        self._checked_rng: object = _NO_GENERATOR_CHECKED
 
     # ----------------------------------------------------------------- contract
     @property
@@ -471,6 +472,7 @@ class WarmUpAllocator(EvaluationAllocator):
 
 
 _NOT_STARTED = RunningStats(0, 0)
+_NO_GENERATOR_CHECKED = object()
 
 
 def _index_and_return(i: Any, episode_return: Any) -> tuple[int, float]:

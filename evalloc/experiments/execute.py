@@ -88,7 +88,7 @@ def build_parts(config: RunConfig) -> tuple[Any, Any, Any, Any, int]:
         raise ValueError(f"allocator {config.allocator!r}: {err}") from None
     prior = build_prior(config)
     if prior is not None:
-        prior.check_searcher(searcher)
+        prior.check_compatible(searcher)
     return domain, searcher, allocator, prior, loop_seed
 
 

@@ -139,7 +139,7 @@ class LineagePrior:
         self._last_parent_estimates: Estimates | None = None
         self.calibration = PriorCalibration()
 
-    def check_searcher(self, searcher: Searcher) -> None:
+    def check_compatible(self, searcher: Searcher) -> None:
         """Refuse a searcher this hook cannot read, before any episode.
 
         Raises:
@@ -158,7 +158,7 @@ class LineagePrior:
             )
 
     def __call__(self, searcher: Searcher, previous: Estimates | None) -> Prior | None:
-        self.check_searcher(searcher)
+        self.check_compatible(searcher)
         assert isinstance(searcher, HasLineage)  # for the type checker
         self.calibration.update(previous)
         n = len(searcher.ask())
@@ -209,7 +209,7 @@ class LineagePrior:
         self.residual_std = max(residual, 0.5 * float(np.std(y)))
 
     def _corr(self, searcher: Any) -> np.ndarray:
-        # check_searcher made sure the searcher has distance_matrix(). NEAT's
+        # check_compatible made sure the searcher has distance_matrix(). NEAT's
         # compatibility distance is not Euclidean, so the kernel matrix may be slightly
         # indefinite: repair it rather than fail mid-run.
         return kernel_correlation(

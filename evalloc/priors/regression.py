@@ -105,7 +105,7 @@ class KernelRegressionPrior:
         self._previous_params: np.ndarray | None = None
         self.calibration = PriorCalibration()
 
-    def check_searcher(self, searcher: Searcher) -> None:
+    def check_compatible(self, searcher: Searcher) -> None:
         """Refuse a searcher this hook cannot read, before any episode.
 
         Raises:

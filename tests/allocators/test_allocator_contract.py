@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from evalloc.allocators import ALLOCATORS, EvaluationAllocator, Prior, make_allocator
+from evalloc.testing import check_allocator
 
 # Parameters an allocator needs for these tests (those without defaults). A new entry
 # in the registry that needs parameters must add them here.
@@ -47,6 +48,12 @@ def test_registry_names_and_classes():
         # One rule per module, whose docstring cites the paper it implements (a year).
         citation = re.search(r"\b(19|20)\d\d\b", sys.modules[cls.__module__].__doc__ or "")
         assert citation, f"{cls.__module__} cites no paper"
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_passes_the_testing_kit(name):
+    """evalloc.testing.check_allocator, the kit users run on their own rules."""
+    check_allocator(lambda: _make(name))
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -188,6 +188,6 @@ def test_a_correlated_lineage_prior_needs_the_searchers_distances():
         def parents(self, i):
             return ()
 
-    LineagePrior().check_searcher(ParentsOnly())
+    LineagePrior().check_compatible(ParentsOnly())
     with pytest.raises(ValueError, match=r"distance_matrix\(\)"):
-        LineagePrior(correlated=True).check_searcher(ParentsOnly())
+        LineagePrior(correlated=True).check_compatible(ParentsOnly())

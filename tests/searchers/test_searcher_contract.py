@@ -19,6 +19,7 @@ from evalloc.domains import get_domain
 from evalloc.networks import linear_network
 from evalloc.runtime import run_online
 from evalloc.searchers import SEARCHERS, AskTellSearcher, Searcher, make_searcher
+from evalloc.testing import check_searcher
 
 POPULATION = 8  # even, for the antithetic searchers
 
@@ -62,6 +63,12 @@ def _estimates(mean, count) -> Estimates:
     count = np.asarray(count, dtype=np.int64)
     nan = np.full(mean.shape, np.nan)
     return Estimates(mean=np.where(count > 0, mean, np.nan), count=count, std=nan, sem=nan)
+
+
+def test_passes_the_testing_kit(make):
+    """evalloc.testing.check_searcher, the kit users run on their own searchers."""
+    domain = get_domain("mountain-car")
+    check_searcher(lambda rng: make(domain, rng), domain)
 
 
 def test_ask_repeats_until_tell_and_policies_fit_the_domain(make):
