@@ -517,11 +517,16 @@ def _answer_pick(
     increment = (delta * f) * ((x - new) * f)  # Welford, times m2_scale ** 2 (1.0: exact)
     if not (increment < np.inf and abs(new) < np.inf):
         new, increment = _wide_update(m2, totals, x, old, c)
+    # Neither candidate i's sum of squares nor the total may overflow: a stored inf
+    # stays inf under every rescaling (the pooled deviation would be inf, then
+    # m2_scale would underflow to 0). Rescale first, so both sums stay finite; the
+    # increment scales by the same exact power of two. Ordinary returns never enter.
+    while not (m2[i] + increment < np.inf and totals[0] + increment < np.inf):
+        _rescale(m2, totals)
+        increment *= _SHRINK * _SHRINK
     mean[i] = new
     m2[i] += increment
     totals[0] += increment
-    if not totals[0] < np.inf:  # the sum overflowed: rescale everything once more
-        _rescale(m2, totals)
     return c
 
 

@@ -41,8 +41,11 @@ def warm_up_order(prior: Prior | None, n_candidates: int, skip_z: float | None) 
     if prior is None or skip_z is None:
         return np.arange(n_candidates, dtype=np.int64)
     known = prior.known
-    upper = prior.mean + skip_z * prior.std
-    lower = np.where(known, prior.mean - skip_z * prior.std, -np.inf)
+    # Priors near the float range may overflow to an infinite bound: an interval wider
+    # than every float, which rightly skips nothing and is never the best lower bound.
+    with np.errstate(over="ignore"):
+        upper = prior.mean + skip_z * prior.std
+        lower = np.where(known, prior.mean - skip_z * prior.std, -np.inf)
     skip = known & (upper < lower.max())
     return np.flatnonzero(~skip).astype(np.int64)
 
