@@ -6,6 +6,7 @@
 - :mod:`.execute` -- one run through the on-line loop (:func:`execute_run`);
 - :mod:`.backends` -- serial, local processes, Ray (:func:`make_backend`);
 - :mod:`.storage` -- run folders in open formats, atomic writes, verification;
+- :mod:`.results` -- :func:`load_results`: the runs as a table (pandas when installed);
 - :mod:`.runner` -- :func:`run_grid`, resumable;
 - :mod:`.progress` -- progress bars (tqdm) with a plain-text fallback;
 - :mod:`.statistics` -- moving average, cumulative reward, confidence intervals, t-tests;
@@ -36,6 +37,7 @@ from evalloc.experiments.config import RunConfig
 from evalloc.experiments.execute import RunResult, execute_run, validate_configs
 from evalloc.experiments.grid import Component, Grid, paper_protocol, reduced_protocol
 from evalloc.experiments.report import write_report
+from evalloc.experiments.results import load_results
 from evalloc.experiments.runner import GridOutcome, run_grid
 from evalloc.experiments.storage import CorruptRunError, StoredRun, find_runs, verify_run
 
@@ -54,6 +56,7 @@ __all__ = [
     "StoredRun",
     "execute_run",
     "find_runs",
+    "load_results",
     "make_backend",
     "paper_protocol",
     "reduced_protocol",
