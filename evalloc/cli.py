@@ -187,6 +187,33 @@ def _add_execution(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_budget(parser: argparse.ArgumentParser) -> None:
+    """--budget and --total-episodes: how a run's episodes are divided into generations."""
+    parser.add_argument(
+        "--budget",
+        choices=("fixed", "adaptive"),
+        default=None,
+        help="fixed (default, the paper's protocol): every generation gets "
+        "--episodes-per-generation; adaptive: --total-episodes in all, each generation "
+        "ended by a rule (docs/design.md), --episodes-per-generation its cap, the "
+        "generations decided by the rule (do not give --generations)",
+    )
+    parser.add_argument(
+        "--total-episodes",
+        type=positive,
+        metavar="N",
+        default=None,
+        help="on-line episodes per run: required with --budget adaptive; with the fixed "
+        "budget it gives the generations (N / --episodes-per-generation)",
+    )
+
+
+def _budget(args: argparse.Namespace) -> dict[str, Any]:
+    """The RunConfig fields of :func:`_add_budget`'s flags, only those given."""
+    given = {"budget": args.budget, "total_episodes": args.total_episodes}
+    return {k: v for k, v in given.items() if v is not None}
+
+
 def _add_options(parser: argparse.ArgumentParser, per_component: bool) -> None:
     """The run options beyond the paper: a prior across generations, episode workers."""
     from evalloc.priors import PRIORS
@@ -293,7 +320,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--seed", type=non_negative, metavar="N", default=0, help="the run's seed (default 0)"
     )
-    _add_sizes(run, PAPER_SIZES)
+    # --generations: the paper's 100 unless given (None lets --budget adaptive refuse it).
+    _add_sizes(run, {**PAPER_SIZES, "generations": None})
+    _add_budget(run)
     _add_options(run, per_component=False)
     run.add_argument(
         "--episode-pool",
@@ -358,6 +387,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="runs per method: seeds 0..N-1 (default 25)",
     )
     _add_sizes(grid, {})
+    _add_budget(grid)
     _add_options(grid, per_component=True)
     grid.add_argument("--out", required=True, type=Path, metavar="DIR", help="the results folder")
     grid.add_argument(
@@ -505,6 +535,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         prior=options["prior"],
         prior_params=freeze_params(options["prior_params"], "prior"),
         episode_workers=options["episode_workers"],
+        **_budget(args),
     )
     out = _out_folder(args.out)
     outcome = run_one(
@@ -555,7 +586,7 @@ def _grid_from_args(args: argparse.Namespace) -> Any:
             raise UsageError(f"--spec {args.spec} is not valid JSON: {err}") from None
         if isinstance(data, dict):
             set_options = {k: v for k, v in _options(args).items() if v not in (None, {}, 1)}
-            data = {**data, **given, **set_options}
+            data = {**data, **given, **set_options, **_budget(args)}
         return Grid.from_dict(data)
     domains = tuple(args.domain or paper.DOMAINS)
     searchers = list(args.searcher or [paper.SEARCHER])
@@ -587,8 +618,10 @@ def _grid_from_args(args: argparse.Namespace) -> Any:
         searchers=components(searchers, args.searcher_param, "--searcher-param"),
         allocators=components(allocators, args.param, "--param"),
         seeds=tuple(range(args.seeds or paper.RUNS)),
-        **{k: given.get(k, v) for k, v in PAPER_SIZES.items()},
+        **{k: given.get(k, v) for k, v in PAPER_SIZES.items() if k != "generations"},
+        generations=given.get("generations"),  # None: the paper's 100, or the rule's
         **_options(args),
+        **_budget(args),
     )
 
 

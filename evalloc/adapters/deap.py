@@ -33,6 +33,7 @@ import numpy as np
 
 from evalloc.allocators.base import Estimates, EvaluationAllocator
 from evalloc.core import checks
+from evalloc.runtime.budget import AdaptiveBudget, spend_generation
 from evalloc.runtime.episodes import InlineEpisodes, run_episodes
 from evalloc.searchers.base import ranked_fitness
 
@@ -41,10 +42,10 @@ def evaluate_population(
     population: Sequence[Any],
     episode: Callable[[Any, Any], float],
     allocator: EvaluationAllocator,
-    budget: int,
+    budget: int | AdaptiveBudget,
     rng: np.random.Generator,
     *,
-    starts: Sequence[Any] | np.ndarray | None = None,
+    starts: Sequence[Any] | np.ndarray | Callable[[int], Any] | None = None,
     to_policy: Callable[[Any], Any] | None = None,
 ) -> tuple[Estimates, np.ndarray]:
     """Spend one generation's episodes over ``population`` and set every fitness.
@@ -55,13 +56,16 @@ def evaluate_population(
         episode: ``episode(policy, start) -> return`` runs one real episode, e.g.
             ``lambda net, s: domain.episode(net, s)[0]``.
         allocator: chooses the individual of every episode; restarted here.
-        budget: episodes this generation, at least 1.
+        budget: episodes this generation, at least 1; or an
+            :class:`~evalloc.runtime.budget.AdaptiveBudget`, which ends the
+            generation by its rule (call this while ``not budget.exhausted``).
         rng: the allocator's randomness, and the default starts' (see ``starts``).
         starts: what ``episode`` receives as ``start``, one per episode in order
             (e.g. ``domain.draw_starts(episode_rng, budget)``); draw them from a
             generator of their own so that allocators compared with the same seeds
             meet the same episodes. Default: ``budget`` integer seeds drawn from
-            ``rng`` (for ``env.reset(seed=start)``).
+            ``rng`` (for ``env.reset(seed=start)``). With an adaptive budget, a
+            function ``draw(n)`` giving the next ``n`` starts (or None).
         to_policy: turns an individual into what ``episode`` runs, once per
             generation (e.g. compiling a network); default the individual itself.
 
@@ -77,7 +81,9 @@ def evaluate_population(
     if len(population) == 0:
         raise ValueError("evaluate_population needs at least one individual")
     checks.instance(allocator, "allocator", EvaluationAllocator, "an evalloc EvaluationAllocator")
-    budget = checks.integer(budget, "budget", low=1)
+    adaptive = isinstance(budget, AdaptiveBudget)
+    if not adaptive:
+        budget = checks.integer(budget, "budget", low=1)
     rng = checks.generator(rng)
     for ind in population:
         weights = getattr(getattr(ind, "fitness", None), "weights", None)
@@ -87,14 +93,34 @@ def evaluate_population(
                 "creator.create('FitnessMax', base.Fitness, weights=(1.0,)); got weights "
                 f"{weights!r}"
             )
-    if starts is None:
-        starts = rng.integers(0, np.iinfo(np.int64).max, size=budget, dtype=np.int64)
-    elif len(starts) != budget:
-        raise ValueError(f"starts has {len(starts)} entries; one per episode ({budget}) needed")
+
+    def seeds(n: int) -> np.ndarray:
+        return rng.integers(0, np.iinfo(np.int64).max, size=n, dtype=np.int64)
+
     policies = [to_policy(ind) for ind in population] if to_policy else list(population)
-    allocator.start(len(policies), budget)
     runner = InlineEpisodes(lambda i, start: float(episode(policies[i], start)))
-    returns, _ = run_episodes(allocator, runner, starts, rng, "the population's evaluation")
+    where = "the population's evaluation"
+    if adaptive:
+        if starts is not None and not callable(starts):
+            raise ValueError(
+                "with an AdaptiveBudget give starts as a function draw(n) -> the next n "
+                "starts (or None): the number of episodes is decided as they run"
+            )
+        draw = seeds if starts is None else starts
+
+        def spend(n: int) -> np.ndarray:
+            return run_episodes(allocator, runner, draw(n), rng, where)[0]
+
+        returns = spend_generation(budget, allocator, len(policies), spend)  # type: ignore[arg-type]
+    else:
+        count = int(budget)  # type: ignore[arg-type]  # an int: checked above
+        given: Any = starts(count) if callable(starts) else starts
+        if given is None:
+            given = seeds(count)
+        elif len(given) != count:
+            raise ValueError(f"starts has {len(given)} entries; one per episode ({count}) needed")
+        allocator.start(len(policies), count)
+        returns, _ = run_episodes(allocator, runner, given, rng, where)
     estimates = allocator.estimates()
     fitness = ranked_fitness(estimates.mean, estimates.count)
     for ind, f in zip(population, fitness, strict=True):

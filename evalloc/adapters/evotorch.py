@@ -33,6 +33,7 @@ from evalloc.adapters.generation import run_generation
 from evalloc.allocators.base import Estimates, EvaluationAllocator
 from evalloc.core import checks
 from evalloc.networks import linear_n_params, linear_network
+from evalloc.runtime.budget import AdaptiveBudget
 from evalloc.searchers.base import ranked_fitness
 
 
@@ -45,7 +46,9 @@ class AllocatedProblem(evotorch.Problem):
             (``evalloc.domains.get_domain``, compiled kernels) or
             :class:`evalloc.domains.generic.GymDomain` (any gymnasium environment).
         allocator: chooses the solution of every episode; restarted each generation.
-        episodes_per_generation: the budget of one ``problem.evaluate(batch)``, >= 1.
+        episodes_per_generation: the budget of one ``problem.evaluate(batch)``, >= 1;
+            or an :class:`~evalloc.runtime.budget.AdaptiveBudget`, which ends each
+            generation by its rule (step the searcher while ``not budget.exhausted``).
         rng: the allocator's and the episodes' randomness, and the seed of the
             problem's own torch generator (the searcher's samples), so one generator
             decides the whole run.
@@ -70,7 +73,7 @@ class AllocatedProblem(evotorch.Problem):
         self,
         domain: Any,
         allocator: EvaluationAllocator,
-        episodes_per_generation: int,
+        episodes_per_generation: int | AdaptiveBudget,
         rng: np.random.Generator,
         *,
         policy: Callable[[np.ndarray], Any] | None = None,
@@ -78,7 +81,11 @@ class AllocatedProblem(evotorch.Problem):
         initial_bounds: tuple[float, float] = (-1.0, 1.0),
         **problem_kwargs: Any,
     ) -> None:
-        self.budget = checks.integer(episodes_per_generation, "episodes_per_generation", low=1)
+        self.budget: int | AdaptiveBudget = (
+            episodes_per_generation
+            if isinstance(episodes_per_generation, AdaptiveBudget)
+            else checks.integer(episodes_per_generation, "episodes_per_generation", low=1)
+        )
         rng = checks.generator(rng)
         checks.instance(
             allocator, "allocator", EvaluationAllocator, "an evalloc EvaluationAllocator"
@@ -128,7 +135,10 @@ class AllocatedProblem(evotorch.Problem):
         """One generation: the allocator spends the budget over ``batch``'s solutions."""
         values = batch.values.detach().cpu().numpy().astype(np.float64)
         policies = [self.to_policy(x) for x in values]
-        starts = self.domain.draw_starts(self.episode_rng, self.budget)
+        if isinstance(self.budget, AdaptiveBudget):
+            starts: Any = lambda n: self.domain.draw_starts(self.episode_rng, n)  # noqa: E731
+        else:
+            starts = self.domain.draw_starts(self.episode_rng, self.budget)
         estimates, returns = run_generation(
             self.allocator, policies, self.domain, self.budget, self.allocator_rng, starts
         )

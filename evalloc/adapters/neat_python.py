@@ -29,6 +29,7 @@ from evalloc.adapters.generation import run_generation
 from evalloc.allocators.base import Estimates, EvaluationAllocator
 from evalloc.core import checks
 from evalloc.networks import IDENTITY, RELU, SIGMOID, SIGMOID_SLOPE, TANH, Network
+from evalloc.runtime.budget import AdaptiveBudget
 from evalloc.searchers.base import ranked_fitness
 
 # neat-python activation name -> (Network activation code, slope folded into the inputs)
@@ -105,16 +106,17 @@ class GenomeEvaluator:
         self,
         domain: Any,
         allocator: EvaluationAllocator,
-        episodes_per_generation: int,
+        episodes_per_generation: int | AdaptiveBudget,
         rng: np.random.Generator,
     ) -> None:
-        episodes_per_generation = checks.integer(
-            episodes_per_generation, "episodes_per_generation", low=1
-        )
+        if not isinstance(episodes_per_generation, AdaptiveBudget):
+            episodes_per_generation = int(
+                checks.integer(episodes_per_generation, "episodes_per_generation", low=1)
+            )
         checks.generator(rng)
         self.domain = domain
         self.allocator = allocator
-        self.episodes_per_generation = int(episodes_per_generation)
+        self.episodes_per_generation = episodes_per_generation
         # Separate streams, so allocators run with the same rng meet the same episodes.
         self.allocator_rng, self.episode_rng = rng.spawn(2)
         self.history: list[np.ndarray] = []
@@ -131,7 +133,10 @@ class GenomeEvaluator:
             )
         networks = [genome_to_network(genome, config) for _, genome in genomes]
         e = self.episodes_per_generation
-        starts = self.domain.draw_starts(self.episode_rng, e)
+        if isinstance(e, AdaptiveBudget):
+            starts: Any = lambda n: self.domain.draw_starts(self.episode_rng, n)  # noqa: E731
+        else:
+            starts = self.domain.draw_starts(self.episode_rng, e)
         estimates, returns = run_generation(
             self.allocator, networks, self.domain, e, self.allocator_rng, starts
         )
@@ -150,7 +155,7 @@ class GenomeEvaluator:
 def make_eval_genomes(
     domain: Any,
     allocator: EvaluationAllocator,
-    episodes_per_generation: int,
+    episodes_per_generation: int | AdaptiveBudget,
     rng: np.random.Generator,
 ) -> GenomeEvaluator:
     """An ``eval_genomes(genomes, config)`` callback for ``neat.Population.run``.
@@ -159,7 +164,10 @@ def make_eval_genomes(
         domain: runs a :class:`Network` per episode (``draw_starts``, ``episode``,
             ``n_inputs``, ``n_outputs``): a built-in domain's compiled kernels.
         allocator: spreads each generation's episodes over the genomes.
-        episodes_per_generation: the per-generation budget, at least 1.
+        episodes_per_generation: the per-generation budget, at least 1; or an
+            :class:`~evalloc.runtime.budget.AdaptiveBudget`, which ends each generation
+            by its rule (then run one generation at a time while ``not
+            budget.exhausted``: ``population.run(eval_genomes, 1)``).
         rng: the allocator's and the episodes' randomness (split into two streams).
 
     Returns:

@@ -49,6 +49,8 @@ class MethodRuns:
         window: the moving average's window.
         code_commits: (runs,) the commit of the code that measured each run
             (``"unknown"`` for runs that did not record it).
+        generations_made: (runs,) the generations each run made (its configuration's
+            under the fixed budget; the adaptive budget's rule decides them).
     """
 
     domain: str
@@ -65,6 +67,7 @@ class MethodRuns:
     cumulative: np.ndarray
     window: int
     code_commits: tuple[str, ...] = ()
+    generations_made: tuple[int, ...] = ()
 
     @property
     def n_runs(self) -> int:
@@ -74,6 +77,11 @@ class MethodRuns:
     def protocol(self) -> str:
         """The sizes of the runs, e.g. ``pop 100, 100 gen x 10000 ep``."""
         c = self.configs[0]
+        if c.budget == "adaptive":
+            return (
+                f"pop {c.population}, adaptive: {c.episodes} ep, "
+                f"<= {c.episodes_per_generation} ep per gen"
+            )
         return f"pop {c.population}, {c.generations} gen x {c.episodes_per_generation} ep"
 
 
@@ -87,6 +95,8 @@ def _method_key(config: RunConfig) -> tuple[Any, ...]:
         config.generations,
         config.episodes_per_generation,
         config.champion_episodes,
+        config.budget,
+        config.total_episodes,
     )
 
 
@@ -116,7 +126,8 @@ def _labels(keys: Sequence[tuple[Any, ...]]) -> list[str]:
     _tell_apart(labels, [dict(k[3]) for k in keys], "({})")
     for i, k in enumerate(keys):
         if labels[i] in _clashing(labels):
-            labels[i] += f" [{k[5]}x{k[6]}, pop {k[4]}]"
+            sizes = f"{k[5]}x{k[6]}" if k[8] == "fixed" else f"adaptive {k[9]}, <= {k[6]}"
+            labels[i] += f" [{sizes}, pop {k[4]}]"
     _tell_apart(labels, [dict(k[1]) for k in keys], " {{{}}}")
     return labels
 
@@ -221,4 +232,12 @@ def _method(domain: str, label: str, runs: list[StoredRun], window: int, points:
         cumulative=np.array(cumulative),
         window=min(window, n),
         code_commits=tuple(str(r.summary.get("code_commit", "unknown")) for r in runs),
+        generations_made=tuple(generations_made(r) for r in runs),
     )
+
+
+def generations_made(run: StoredRun) -> int:
+    """The generations a stored run made: its ``summary.json`` says so (runs written
+    before budgets existed: their configuration's, all they could make)."""
+    made = run.summary.get("generations")
+    return int(made) if made is not None else int(run.config.max_generations)

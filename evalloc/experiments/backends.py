@@ -142,7 +142,7 @@ class SerialBackend(Backend):
     def execute(self, configs: Sequence[RunConfig], progress: Progress) -> Iterator[RunResult]:
         for config in configs:
             key = config.folder_name
-            progress.run_started(key, run_label(config), config.generations)
+            progress.run_started(key, run_label(config), config.max_generations)
 
             def on_generation(done: int, total: int, key: str = key) -> None:
                 progress.generation(key, done, total)
@@ -196,7 +196,7 @@ def _worker_run(config: RunConfig) -> tuple[int, RunResult]:
             q.put(("generation", key, done, total))
 
     if q is not None:
-        q.put(("started", key, config.generations, pid))
+        q.put(("started", key, config.max_generations, pid))
     return pid, execute_run(config, on_generation)
 
 

@@ -74,6 +74,71 @@ def _check_count(name: str, value: Any, low: int) -> None:
     checks.integer(value, name, low=low)
 
 
+#: The budget kinds (``evalloc.runtime.budget.BUDGETS``, repeated here so that building a
+#: configuration stays import-free; tests/experiments/test_config.py checks they agree).
+BUDGETS = ("fixed", "adaptive")
+
+
+def budget_sizes(
+    budget: Any, generations: Any, episodes_per_generation: int, total_episodes: Any
+) -> tuple[int | None, int]:
+    """``(generations, total_episodes)`` of a run, checked and completed.
+
+    Fixed budget: ``generations`` (100 when neither is given) and their total, which
+    must agree when both are given. Adaptive: ``(None, total_episodes)``; the total is
+    required and the generations must not be given (the rule decides them).
+
+    Raises:
+        ValueError: in one line, for an unknown budget or counts that contradict it.
+    """
+    checks.one_of(budget, "budget", BUDGETS)
+    _check_count("episodes_per_generation", episodes_per_generation, 1)
+    e = int(episodes_per_generation)
+    if total_episodes is not None:
+        _check_count("total_episodes", total_episodes, 1)
+        total_episodes = int(total_episodes)
+    if generations is not None:
+        _check_count("generations", generations, 1)
+        generations = int(generations)
+    if budget == "adaptive":
+        if total_episodes is None:
+            raise ValueError(
+                "budget 'adaptive' needs total_episodes (--total-episodes N), the run's "
+                "on-line episodes that the rule divides into generations"
+            )
+        if generations is not None:
+            raise ValueError(
+                "budget 'adaptive' decides the generations itself; give total_episodes "
+                "and episodes_per_generation (a generation's cap), not generations"
+            )
+        return None, total_episodes
+    if total_episodes is None:
+        generations = 100 if generations is None else generations
+        return generations, generations * e
+    if generations is None:
+        if total_episodes % e:
+            raise ValueError(
+                f"budget 'fixed' needs total_episodes ({total_episodes:,}) to be a multiple "
+                f"of episodes_per_generation ({e:,}); or use --budget adaptive"
+            )
+        return total_episodes // e, total_episodes
+    if generations * e != total_episodes:
+        raise ValueError(
+            f"total_episodes ({total_episodes:,}) contradicts generations x "
+            f"episodes_per_generation ({generations:,} x {e:,}); give one of them"
+        )
+    return generations, total_episodes
+
+
+def budget_fields(budget: str, generations: int | None, total_episodes: int | None) -> dict:
+    """The budget's part of a configuration's JSON: ``generations`` alone under the fixed
+    budget (as before budgets existed, so those runs keep their identity), ``budget``
+    and ``total_episodes`` under the adaptive one."""
+    if budget == "fixed":
+        return {"generations": generations}
+    return {"budget": budget, "total_episodes": total_episodes}
+
+
 def run_options(prior: str | None, prior_params: Any, episode_workers: int) -> dict[str, Any]:
     """The run options as JSON, each only when set, so that configurations written
     before they existed keep their identity (shared by ``RunConfig`` and ``Grid``)."""
@@ -106,10 +171,19 @@ class RunConfig:
         prior_params: keyword arguments for the prior hook (JSON scalars).
         episode_workers: episodes in flight within a generation (1: the paper's
             sequential loop); with k the allocator chooses with k - 1 picks pending.
+        total_episodes: the run's on-line episodes. With ``budget="fixed"`` optional
+            (it must then be ``generations x episodes_per_generation``, or gives the
+            generations when they are not given); always set afterwards.
+        budget: ``"fixed"`` (the paper's protocol: every generation gets
+            ``episodes_per_generation``) or ``"adaptive"``
+            (:class:`evalloc.runtime.budget.AdaptiveBudget`: ``total_episodes`` in all,
+            each generation ended by a rule, ``episodes_per_generation`` its cap; the
+            generations follow from the rule, so ``generations`` stays None).
 
-    The last three enter the configuration's JSON (and so its identity) only when they
-    differ from their defaults, so runs without them keep the identity they had before
-    these options existed.
+    The options from ``prior`` on enter the configuration's JSON (and so its identity)
+    only when they differ from their defaults, so runs without them keep the identity
+    they had before these options existed; a fixed budget given as ``total_episodes``
+    is the same run, and the same identity, as one given as ``generations``.
 
     Names are checked against the registries when a grid is validated
     (:func:`evalloc.experiments.execute.validate_configs`), not here, so that building
@@ -121,7 +195,7 @@ class RunConfig:
     allocator: str
     seed: int
     population: int = 100
-    generations: int = 100
+    generations: int | None = None  # None: 100 with a fixed budget, derived if adaptive
     episodes_per_generation: int = 10_000
     champion_episodes: int = 1000
     searcher_params: Params = field(default=())
@@ -129,6 +203,8 @@ class RunConfig:
     prior: str | None = None
     prior_params: Params = field(default=())
     episode_workers: int = 1
+    total_episodes: int | None = None
+    budget: str = "fixed"
 
     def __post_init__(self) -> None:
         for name in ("domain", "searcher", "allocator"):
@@ -137,19 +213,22 @@ class RunConfig:
                 raise ValueError(f"{name} must be a non-empty name, got {value!r}")
         _check_count("seed", self.seed, 0)
         _check_count("population", self.population, 1)
-        _check_count("generations", self.generations, 1)
         _check_count("episodes_per_generation", self.episodes_per_generation, 1)
         _check_count("champion_episodes", self.champion_episodes, 0)
         _check_count("episode_workers", self.episode_workers, 1)
         for name in (
             "seed",
             "population",
-            "generations",
             "episodes_per_generation",
             "champion_episodes",
             "episode_workers",
         ):
             object.__setattr__(self, name, int(getattr(self, name)))
+        generations, total = budget_sizes(
+            self.budget, self.generations, self.episodes_per_generation, self.total_episodes
+        )
+        object.__setattr__(self, "generations", generations)
+        object.__setattr__(self, "total_episodes", total)
         if self.prior is not None and (not isinstance(self.prior, str) or not self.prior):
             raise ValueError(f"prior must be a non-empty name or None, got {self.prior!r}")
         if self.prior is None and self.prior_params:
@@ -164,23 +243,37 @@ class RunConfig:
 
     @property
     def episodes(self) -> int:
-        """On-line episodes in the run: generations x episodes per generation."""
-        return self.generations * self.episodes_per_generation
+        """On-line episodes in the run (generations x episodes per generation under
+        the fixed budget)."""
+        return int(self.total_episodes)  # type: ignore[arg-type]  # set in __post_init__
+
+    @property
+    def max_generations(self) -> int:
+        """The most generations the run can make: ``generations`` under the fixed
+        budget; under the adaptive one each generation but the last spends at least a
+        warm-up of one episode per candidate (``population``), so at most
+        ``total_episodes // population``."""
+        if self.generations is not None:
+            return self.generations
+        return max(1, self.episodes // self.population)
 
     def to_dict(self) -> dict[str, Any]:
         """The configuration as plain JSON data (parameters as objects)."""
-        return {
-            "domain": self.domain,
-            "searcher": self.searcher,
-            "searcher_params": dict(self.searcher_params),
-            "allocator": self.allocator,
-            "allocator_params": dict(self.allocator_params),
-            "population": self.population,
-            "generations": self.generations,
-            "episodes_per_generation": self.episodes_per_generation,
-            "champion_episodes": self.champion_episodes,
-            "seed": self.seed,
-        } | self._options()
+        return (
+            {
+                "domain": self.domain,
+                "searcher": self.searcher,
+                "searcher_params": dict(self.searcher_params),
+                "allocator": self.allocator,
+                "allocator_params": dict(self.allocator_params),
+                "population": self.population,
+                "episodes_per_generation": self.episodes_per_generation,
+                "champion_episodes": self.champion_episodes,
+                "seed": self.seed,
+            }
+            | budget_fields(self.budget, self.generations, self.total_episodes)
+            | self._options()
+        )
 
     def _options(self) -> dict[str, Any]:
         """The options that enter the JSON only when set (see the class docstring)."""
@@ -207,6 +300,8 @@ class RunConfig:
             "prior",
             "prior_params",
             "episode_workers",
+            "total_episodes",
+            "budget",
         }
         unknown = set(data) - known
         if unknown:

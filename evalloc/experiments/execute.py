@@ -33,8 +33,8 @@ class RunResult:
     """
 
     config: RunConfig
-    returns: np.ndarray  # (G * e,), float64: every on-line episode's return, in order
-    choices: np.ndarray  # (G * e,), int32: candidate index within its generation
+    returns: np.ndarray  # (N,), float64: every on-line episode's return, in order
+    choices: np.ndarray  # (N,), int32: candidate index within its generation
     champion_returns: np.ndarray  # (champion_episodes,), float64
     generations: list[dict[str, Any]]  # one row per generation (no timing)
     champion: dict[str, np.ndarray] | None  # the champion Network's arrays, if a Network
@@ -107,9 +107,10 @@ def validate_configs(configs: Iterable[RunConfig]) -> None:
     For each distinct configuration: its sizes must fit in this machine's memory
     (:func:`check_memory`, before anything is built), its domain, searcher and
     allocator must build with their parameters (optional extras included), a prior
-    must be one the searcher can feed (lineage: NEAT; kernel: parameter vectors), and an
+    must be one the searcher can feed (lineage: NEAT; kernel: parameter vectors), an
     allocator that evaluates every candidate once first must get at least one episode
-    per candidate. Runs nothing.
+    per candidate, and an adaptive budget's total and cap must each hold at least one
+    generation's warm-up (one episode per candidate). Runs nothing.
 
     Raises:
         ValueError: naming the first configuration that cannot run, and why.
@@ -129,6 +130,8 @@ def validate_configs(configs: Iterable[RunConfig]) -> None:
             config.generations,
             config.episodes_per_generation,
             config.champion_episodes,
+            config.budget,
+            config.total_episodes,
         )
         if key in seen:
             continue
@@ -136,6 +139,12 @@ def validate_configs(configs: Iterable[RunConfig]) -> None:
         check_memory(config)
         _, searcher, allocator, _, _ = build_parts(config)
         n_candidates = len(searcher.ask())
+        if config.budget == "adaptive":
+            from evalloc.runtime.budget import AdaptiveBudget
+
+            AdaptiveBudget(config.episodes, config.episodes_per_generation).check_population(
+                n_candidates
+            )
         if allocator.warms_up and config.episodes_per_generation < n_candidates:
             raise ValueError(
                 f"allocator {config.allocator!r} evaluates every candidate once first, so "
@@ -245,7 +254,7 @@ def execute_run(
 
     def callback(summary: Any) -> None:
         if on_generation is not None:
-            on_generation(summary.generation + 1, config.generations)
+            on_generation(summary.generation + 1, config.max_generations)
 
     pool = None
     if episode_pool != "inline":
@@ -258,6 +267,8 @@ def execute_run(
                 domain,
                 generations=config.generations,
                 episodes_per_generation=config.episodes_per_generation,
+                budget=config.budget,
+                total_episodes=config.episodes,
                 seed=loop_seed,
                 champion_episodes=config.champion_episodes,
                 callback=callback,
@@ -277,6 +288,7 @@ def execute_run(
             "best_index": int(g.best_index),
             "n_candidates": int(g.counts.shape[0]),
             "max_count": int(g.counts.max()),
+            "episodes": g.episodes,  # e under the fixed budget; the rule's under adaptive
         }
         row.update({f"info_{k}": float(v) for k, v in sorted(g.info.items())})
         rows.append(row)

@@ -19,6 +19,11 @@ A grid reads from and writes to plain JSON (:meth:`Grid.from_dict`), e.g.::
      "seeds": 5, "population": 100, "generations": 20,
      "episodes_per_generation": 1000, "champion_episodes": 1000}
 
+A run's budget: ``"generations"`` of ``"episodes_per_generation"`` each (the paper's
+fixed budget, the default), or ``"budget": "adaptive"`` with ``"total_episodes"``, where
+a rule ends each generation and ``"episodes_per_generation"`` is only its cap
+(:class:`evalloc.runtime.budget.AdaptiveBudget`).
+
 ``seeds`` is a count (seeds 0..n-1) or a list. Components are a name or an object with
 ``name``, optional ``params`` and optional ``domain_params`` (``{domain: {...}}``, which
 override ``params`` in that domain). Components given by name only get the paper's
@@ -31,7 +36,14 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from evalloc.experiments.config import Params, RunConfig, freeze_params, run_options
+from evalloc.experiments.config import (
+    Params,
+    RunConfig,
+    budget_fields,
+    budget_sizes,
+    freeze_params,
+    run_options,
+)
 
 PAPER_DOMAINS = ("mountain-car", "scheduling")
 PAPER_ALLOCATORS = ("uniform", "egreedy", "softmax", "ie")
@@ -55,6 +67,8 @@ GRID_KEYS = {
     "prior",
     "prior_params",
     "episode_workers",
+    "total_episodes",
+    "budget",
 }
 
 
@@ -144,7 +158,7 @@ class Grid:
         allocators: allocator components.
         seeds: the runs' seeds (each method runs once per seed).
         population, generations, episodes_per_generation, champion_episodes, prior,
-            prior_params, episode_workers: as in
+            prior_params, episode_workers, total_episodes, budget: as in
             :class:`~evalloc.experiments.config.RunConfig`, the same for every run.
     """
 
@@ -153,15 +167,22 @@ class Grid:
     allocators: tuple[Component, ...]
     seeds: tuple[int, ...]
     population: int = 100
-    generations: int = 100
+    generations: int | None = None  # None: 100 with a fixed budget, derived if adaptive
     episodes_per_generation: int = 10_000
     champion_episodes: int = 1000
     prior: str | None = None
     prior_params: Params = ()
     episode_workers: int = 1
+    total_episodes: int | None = None
+    budget: str = "fixed"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "prior_params", freeze_params(self.prior_params, "prior"))
+        generations, total = budget_sizes(
+            self.budget, self.generations, self.episodes_per_generation, self.total_episodes
+        )
+        object.__setattr__(self, "generations", generations)
+        object.__setattr__(self, "total_episodes", total)
         for name in ("domains", "searchers", "allocators", "seeds"):
             values = tuple(getattr(self, name))
             if not values:
@@ -191,6 +212,8 @@ class Grid:
                 prior=self.prior,
                 prior_params=self.prior_params,
                 episode_workers=self.episode_workers,
+                total_episodes=self.total_episodes,
+                budget=self.budget,
             )
             for seed in self.seeds
             for domain in self.domains
@@ -201,20 +224,23 @@ class Grid:
     @property
     def episodes(self) -> int:
         """On-line episodes over the whole grid."""
-        return len(self.configs()) * self.generations * self.episodes_per_generation
+        return sum(config.episodes for config in self.configs())
 
     def to_dict(self) -> dict[str, Any]:
         """The grid as JSON data (see the module docstring)."""
-        return {
-            "domains": list(self.domains),
-            "searchers": [s.to_dict() for s in self.searchers],
-            "allocators": [a.to_dict() for a in self.allocators],
-            "seeds": list(self.seeds),
-            "population": self.population,
-            "generations": self.generations,
-            "episodes_per_generation": self.episodes_per_generation,
-            "champion_episodes": self.champion_episodes,
-        } | self._options()
+        return (
+            {
+                "domains": list(self.domains),
+                "searchers": [s.to_dict() for s in self.searchers],
+                "allocators": [a.to_dict() for a in self.allocators],
+                "seeds": list(self.seeds),
+                "population": self.population,
+                "episodes_per_generation": self.episodes_per_generation,
+                "champion_episodes": self.champion_episodes,
+            }
+            | budget_fields(self.budget, self.generations, self.total_episodes)
+            | self._options()
+        )
 
     def _options(self) -> dict[str, Any]:
         """The run options, only when set (as in ``RunConfig.to_dict``)."""

@@ -4,10 +4,10 @@ A run folder holds
 
 =======================  ==========================================================
 ``config.json``          the :class:`~evalloc.experiments.config.RunConfig`
-``returns.npy``          (G * e,) float64, every on-line episode's return, in order
-``choices.npy``          (G * e,) int32, the candidate (index in its generation)
+``returns.npy``          (N,) float64, every on-line episode's return, in order
+``choices.npy``          (N,) int32, the candidate (index in its generation)
 ``champion_returns.npy`` (champion_episodes,) float64, the final champion's episodes
-``generations.csv``      one row per generation (mean return, best estimate, ...)
+``generations.csv``      one row per generation (mean return, best estimate, episodes, ...)
 ``champion.json``        the champion network's arrays (when it is a Network)
 ``summary.json``         written last: the headline numbers, the timing, and a manifest
                          with the sha256, size, shape and dtype of every other file
@@ -222,6 +222,7 @@ def write_run(result: RunResult, folder: Path) -> StoredRun:
             "online_mean_return": result.online_mean_return,
             "champion_mean_return": result.champion_mean_return,
             "episodes": int(result.returns.shape[0]),
+            "generations": len(result.generations),
             "wall_seconds": result.wall_seconds,
             "generation_wall_seconds": result.generation_wall_seconds,
             "code_commit": code_commit(),
@@ -645,7 +646,7 @@ def run_bytes(config: RunConfig) -> int:
     return (
         12 * episodes  # returns (float64) and choices (int32)
         + 8 * config.champion_episodes
-        + 120 * config.generations  # generations.csv and the timing in summary.json
+        + 120 * config.max_generations  # generations.csv and the timing in summary.json
         + 64 * 1024  # headers, config, summary, the champion's network
     )
 

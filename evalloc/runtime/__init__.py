@@ -8,9 +8,12 @@
   (:mod:`evalloc.runtime.workers`);
 - :class:`GenerationRunner` (:mod:`evalloc.runtime.compiled`): the sequential loop of
   the paper's four allocators on the built-in domains in one compiled call, the same
-  records bit for bit as :func:`run_inline`, the readable reference.
+  records bit for bit as :func:`run_inline`, the readable reference;
+- :class:`AdaptiveBudget` (:mod:`evalloc.runtime.budget`): a run's total episodes,
+  each generation ended by a rule (:class:`FixedBudget`: the paper's ``e`` each).
 """
 
+from evalloc.runtime.budget import BUDGETS, AdaptiveBudget, FixedBudget
 from evalloc.runtime.compiled import GenerationRunner
 from evalloc.runtime.episodes import InlineEpisodes, policy_episodes, run_episodes, run_inline
 from evalloc.runtime.loop import (
@@ -23,8 +26,11 @@ from evalloc.runtime.loop import (
 from evalloc.runtime.workers import EPISODE_POOLS, POOLS, WorkerPool
 
 __all__ = [
+    "BUDGETS",
     "EPISODE_POOLS",
     "POOLS",
+    "AdaptiveBudget",
+    "FixedBudget",
     "GenerationRunner",
     "GenerationSummary",
     "InlineEpisodes",

@@ -29,6 +29,7 @@ from evalloc.allocators.base import EvaluationAllocator
 from evalloc.core import checks
 from evalloc.core.protocols import Searcher
 from evalloc.core.records import Estimates, Prior
+from evalloc.runtime.budget import BUDGETS, make_budget
 from evalloc.runtime.compiled import GenerationRunner
 from evalloc.runtime.episodes import InlineEpisodes, policy_episodes, run_episodes
 from evalloc.runtime.workers import WorkerPool
@@ -49,22 +50,29 @@ class GenerationSummary:
     info: dict[str, float]  # the searcher's extras (NEAT: n_species, threshold)
     wall_seconds: float  # since the run started
 
+    @property
+    def episodes(self) -> int:
+        """Episodes this generation spent (``e`` under the paper's fixed budget)."""
+        return int(self.counts.sum())
+
 
 @dataclass
 class RunRecord:
     """Everything a run measured, in order.
 
     ``returns[t]`` is the return of the t-th episode of the run and ``choices[t]`` the
-    index, within its generation, of the candidate that ran it; episode ``t`` belongs
-    to generation ``t // episodes_per_generation``.
+    index, within its generation, of the candidate that ran it; generation ``g`` spent
+    episodes ``offsets[g] .. offsets[g + 1] - 1`` (:attr:`generation_offsets`): under
+    the paper's fixed budget that is ``g * e ..``, under the adaptive budget each
+    generation has its own length (:attr:`generation_episodes`).
     """
 
-    returns: np.ndarray  # (G * e,), float64
-    choices: np.ndarray  # (G * e,), int32
+    returns: np.ndarray  # (N,), float64
+    choices: np.ndarray  # (N,), int32
     generations: list[GenerationSummary]
     champion: Any  # the final champion's policy (a Network on the fast path)
     champion_returns: np.ndarray  # (champion_episodes,), float64
-    episodes_per_generation: int
+    episodes_per_generation: int  # e, or the adaptive budget's cap
     wall_seconds: float
     config: dict[str, Any] = field(default_factory=dict)
 
@@ -86,12 +94,24 @@ class RunRecord:
         """(G, K) int64: episodes per candidate in every generation."""
         return np.stack([g.counts for g in self.generations])
 
+    @property
+    def generation_episodes(self) -> np.ndarray:
+        """(G,) int64: episodes each generation spent."""
+        return np.array([g.episodes for g in self.generations], dtype=np.int64)
+
+    @property
+    def generation_offsets(self) -> np.ndarray:
+        """(G + 1,) int64: generation g spent episodes ``offsets[g] .. offsets[g + 1] - 1``."""
+        offsets = np.zeros(len(self.generations) + 1, dtype=np.int64)
+        np.cumsum(self.generation_episodes, out=offsets[1:])
+        return offsets
+
 
 def run_online(
     searcher: Searcher,
     allocator: EvaluationAllocator,
     domain: Any,
-    generations: int,
+    generations: int | None,
     episodes_per_generation: int,
     seed: int,
     champion_episodes: int = paper.CHAMPION_EPISODES,
@@ -100,6 +120,8 @@ def run_online(
     episode_workers: int = 1,
     pool: WorkerPool | None = None,
     compiled: bool = True,
+    budget: str = "fixed",
+    total_episodes: int | None = None,
 ) -> RunRecord:
     """Run on-line policy search and record every episode.
 
@@ -110,8 +132,10 @@ def run_online(
             ``episode(policy, start) -> (return, length)``
             (:class:`~evalloc.core.protocols.EpisodeDomain`); the built-in domains
             (``evalloc.domains``) and the general gymnasium path both do.
-        generations: number of generations, at least 1.
-        episodes_per_generation: the per-generation budget ``e``, at least 1.
+        generations: number of generations, at least 1 (``budget="fixed"``); None with
+            ``budget="adaptive"``, where the rule decides how many.
+        episodes_per_generation: the per-generation budget ``e``, at least 1; with
+            ``budget="adaptive"`` the longest a generation may run.
         seed: seeds the allocator, the episodes and the champion's evaluation (the
             searcher carries its own generator).
         champion_episodes: further episodes for the final champion (0 skips it).
@@ -130,20 +154,49 @@ def run_online(
             four allocators, network policies, the built-in domains) run in one
             compiled call, with the same records bit for bit; False always runs the
             readable loop of :func:`~evalloc.runtime.episodes.run_episodes` (slower).
+        budget: ``"fixed"`` (the paper's protocol: ``generations`` x ``e``) or
+            ``"adaptive"`` (:class:`~evalloc.runtime.budget.AdaptiveBudget`: a total
+            of ``total_episodes``, each generation ended by its rule, in chunks of one
+            episode per candidate; the chunks' starts are drawn chunk by chunk, and
+            with k episode workers each chunk's episodes are all collected before the
+            rule is asked).
+        total_episodes: the run's on-line episodes with ``budget="adaptive"``; with
+            ``"fixed"`` optional, and then it must equal ``generations`` x ``e``.
 
     Returns:
         The run record.
 
     Raises:
         ValueError: for a searcher, allocator or domain that is not one (a name,
-            say), counts that are not positive integers, a policy whose inputs or
-            outputs do not fit the domain, or a non-finite episode return (the
-            message names the generation, episode and candidate).
+            say), counts that are not positive integers, an adaptive budget without a
+            total or below one generation's warm-up, a policy whose inputs or outputs
+            do not fit the domain, or a non-finite episode return (the message names
+            the generation, episode and candidate).
     """
     _check_parts(searcher, allocator, domain, callback, prior)
     seed = checks.integer(seed, "seed", low=0)
-    generations = checks.integer(generations, "generations", low=1)
     e = checks.integer(episodes_per_generation, "episodes_per_generation", low=1)
+    checks.one_of(budget, "budget", BUDGETS)
+    if budget == "fixed" and generations is None and total_episodes is not None:
+        total_episodes = checks.integer(total_episodes, "total_episodes", low=1)
+        if total_episodes % e:
+            raise ValueError(
+                f"with budget='fixed', total_episodes ({total_episodes:,}) must be a "
+                f"multiple of episodes_per_generation ({e:,})"
+            )
+        generations = total_episodes // e
+    elif budget == "fixed" and generations is not None and total_episodes is not None:
+        if checks.integer(total_episodes, "total_episodes", low=1) != generations * e:
+            raise ValueError(
+                f"total_episodes ({total_episodes:,}) must equal generations x "
+                f"episodes_per_generation ({generations:,} x {e:,}) with budget='fixed'"
+            )
+    spending = make_budget(
+        budget,
+        generations=generations,
+        episodes_per_generation=e,
+        total_episodes=total_episodes,
+    )
     champion_episodes = checks.integer(champion_episodes, "champion_episodes", low=0)
     k = checks.integer(episode_workers, "episode_workers", low=1)
     if pool is not None and pool.workers != k:
@@ -156,36 +209,43 @@ def run_online(
     fast = GenerationRunner(domain) if checks.boolean(compiled, "compiled") else None
     if pool is not None or k > 1:
         fast = None  # the compiled loop is the sequential loop of one process
-    returns = np.empty(generations * e)
-    choices = np.empty(generations * e, dtype=np.int32)
+    returns = np.empty(spending.total_episodes)
+    choices = np.empty(spending.total_episodes, dtype=np.int32)
     summaries: list[GenerationSummary] = []
     began = time.perf_counter()
     best_policy: Any = None
     previous: Estimates | None = None
+    offset = 0
 
-    for g in range(generations):
+    g = 0
+    while not spending.exhausted:
         candidates = searcher.ask()
         policies = [searcher.policy(c) for c in candidates]
         _check_policies(policies, domain)
         generation_prior = prior(searcher, previous) if prior is not None else None
-        allocator.start(len(candidates), e, prior=generation_prior)
-        starts = domain.draw_starts(episode_rng, e)
-        offset = g * e
-        if fast is not None and fast.supports(policies, allocator, e):
-            generation_returns, generation_choices = fast(
-                policies, allocator, starts, allocator_rng
-            )
-        else:
-            if pool is None:
-                runner: Any = InlineEpisodes(policy_episodes(domain, policies), k)
+        generation_budget = spending.start_generation(len(candidates), generation_prior)
+        allocator.start(len(candidates), generation_budget, prior=generation_prior)
+        first = offset
+        runner: Any = None
+        while (n := spending.next_chunk(allocator)) > 0:
+            # Fixed budget: one chunk of e, its starts drawn at once, as always.
+            starts = domain.draw_starts(episode_rng, n)
+            if fast is not None and fast.supports(policies, allocator, n):
+                chunk_returns, chunk_choices = fast(policies, allocator, starts, allocator_rng)
             else:
-                pool.load(policies)
-                runner = pool
-            generation_returns, generation_choices = run_episodes(
-                allocator, runner, starts, allocator_rng, f"generation {g}"
-            )
-        returns[offset : offset + e] = generation_returns
-        choices[offset : offset + e] = generation_choices
+                if runner is None and pool is None:
+                    runner = InlineEpisodes(policy_episodes(domain, policies), k)
+                elif runner is None and pool is not None:
+                    pool.load(policies)  # once per generation, whatever its chunks
+                    runner = pool
+                chunk_returns, chunk_choices = run_episodes(
+                    allocator, runner, starts, allocator_rng, f"generation {g}"
+                )
+            returns[offset : offset + n] = chunk_returns
+            choices[offset : offset + n] = chunk_choices
+            offset += n
+            spending.spend(n)
+        spending.end_generation(allocator)
         estimates = allocator.estimates()
         evaluated = estimates.count > 0
         best = int(np.flatnonzero(evaluated)[np.argmax(estimates.mean[evaluated])])
@@ -194,7 +254,7 @@ def run_online(
         previous = estimates
         summary = GenerationSummary(
             generation=g,
-            mean_return=float(returns[offset : offset + e].mean()),
+            mean_return=float(returns[first:offset].mean()),
             best_estimate=float(estimates.mean[best]),
             best_index=best,
             counts=estimates.count.copy(),
@@ -204,6 +264,7 @@ def run_online(
         summaries.append(summary)
         if callback is not None:
             callback(summary)
+        g += 1
 
     champion_returns = evaluate_policy(domain, best_policy, champion_episodes, champion_rng)
     return RunRecord(

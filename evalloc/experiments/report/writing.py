@@ -122,8 +122,9 @@ def _write_runs_csv(methods: dict[str, list[MethodRuns]], path: Path) -> None:
         for domain, ms in methods.items():
             for m in ms:
                 commits = m.code_commits or ("unknown",) * m.n_runs
-                for config, online, champion, wall, commit in zip(
-                    m.configs, m.online, m.champion, m.wall_seconds, commits, strict=True
+                made = m.generations_made or tuple(c.max_generations for c in m.configs)
+                for config, online, champion, wall, commit, generations in zip(
+                    m.configs, m.online, m.champion, m.wall_seconds, commits, made, strict=True
                 ):
                     writer.writerow(
                         [
@@ -137,7 +138,7 @@ def _write_runs_csv(methods: dict[str, list[MethodRuns]], path: Path) -> None:
                             config.episode_workers,
                             config.seed,
                             config.population,
-                            config.generations,
+                            generations,
                             config.episodes_per_generation,
                             config.champion_episodes,
                             repr(float(online)),
