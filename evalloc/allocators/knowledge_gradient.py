@@ -33,7 +33,6 @@ from typing import NamedTuple
 
 import numba
 import numpy as np
-from scipy.stats import norm
 
 from evalloc.allocators import compiled_rule
 from evalloc.allocators.base import AFTER_WARM_UP, N_PENDING, SPENT, Prior, StatsRecord
@@ -117,6 +116,10 @@ class KnowledgeGradient(PriorAwareAllocator):
         Returns:
             (K,) float64; -inf for candidates with neither a return nor a prior.
         """
+        # Imported here: only this reference uses scipy's normal, and scipy.stats is
+        # slow to import (about 0.6 s) for a user who only runs the allocator.
+        from scipy.stats import norm
+
         s = self.stats
         sigma = s.shared_std()
         n0, mu, eligible = self._shrunk_means(sigma)
