@@ -3,9 +3,10 @@ two baselines measured in the same script.
 
 A run as in Whiteson and Stone 2006 (section 5): NEAT, population 100, 100 generations
 of 10,000 episodes, the final champion over 1,000 further episodes. For each domain and
-each method (the paper's four allocators, interval estimation with its own and its
-pooled deviation, and MOSS, Ada-UCB, the knowledge gradient, Thompson sampling and the
-Kalman knowledge gradient), the script measures one run in a fresh process on one
+each of the nine methods of docs/paper-report (the paper's four allocators, interval
+estimation with its own and its pooled deviation, MOSS, Ada-UCB, the knowledge gradient
+and Thompson sampling; ``--allocators kalman`` adds the Kalman knowledge gradient), the
+script measures one run in a fresh process on one
 thread, after numba's compilation is warmed, and prints its CPU time as a ratio to
 interval estimation's (``ie-own``) in the same domain and to the ``np.argmax``
 baseline: 10^6 calls of ``np.argmax`` over 100 floats (one per episode of a run), timed
@@ -68,6 +69,7 @@ ALLOCATORS: dict[str, tuple[str, dict[str, Any]]] = {
     "thompson": ("thompson", {}),
     "kalman": ("kalman", {}),
 }
+NINE = [m for m in ALLOCATORS if m != "kalman"]  # the methods of docs/paper-report
 REFERENCE = "ie-own"  # the method every other is compared with, per domain
 ARGMAX_CALLS = 10**6  # one per episode of a paper-length run
 PARTS = ("kernel", "allocator", "loop", "reproduction", "networks", "other")
@@ -375,9 +377,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--population", type=int, default=100)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--domains", nargs="+", default=list(DOMAINS), choices=DOMAINS)
-    parser.add_argument(
-        "--allocators", nargs="+", default=list(ALLOCATORS), choices=list(ALLOCATORS)
-    )
+    parser.add_argument("--allocators", nargs="+", default=NINE, choices=list(ALLOCATORS))
     parser.add_argument("--baseline", default=None, help="a git commit to compare with")
     parser.add_argument("--worker", nargs=2, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)

@@ -107,7 +107,9 @@ def main(argv: list[str] | None = None) -> None:
             raise SystemExit(f"the run worker failed:\n{done.stderr[-3000:]}")
         result = json.loads(done.stdout.strip().splitlines()[-1])
     runs = len(args.domains) * len(args.allocators)
-    print(f"{runs} short runs (NEAT, 20 candidates, 2 generations of 200 episodes) in a new process:")
+    print(
+        f"{runs} short runs (NEAT, 20 candidates, 2 generations of 200 episodes) in a new process:"
+    )
     print(f"  first time:  {result['first']:.2f} s CPU")
     print(f"  second time: {result['second']:.2f} s CPU (same process, everything loaded)")
     compiled = result["compiled"]

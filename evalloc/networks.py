@@ -313,8 +313,12 @@ def pack_networks(networks: Sequence[Network]) -> PackedNetworks:
     offsets = np.zeros((len(fields), len(networks) + 1), dtype=np.int64)
     for f, arrays in enumerate(fields):
         np.cumsum([a.shape[0] for a in arrays], out=offsets[f, 1:])
-    joined = [np.concatenate(arrays) for arrays in fields]
-    return PackedNetworks(networks[0].n_inputs, *joined, offsets)
+    order, conn_ptr, sources, weights, bias, activation, outputs = (
+        np.concatenate(arrays) for arrays in fields
+    )
+    return PackedNetworks(
+        networks[0].n_inputs, order, conn_ptr, sources, weights, bias, activation, outputs, offsets
+    )
 
 
 @numba.njit(cache=True, inline="always")

@@ -13,16 +13,18 @@ from pathlib import Path
 import pytest
 
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
-TINY: dict[str, list[str]] = {
-    "allocator_comparison.py": ["bandits", "--seeds", "2", "--kalman-seeds", "2"],
-    "allocator_overhead.py": ["--generations", "1"],
-    "domain_throughput.py": ["--seconds", "0.02", "--repeats", "1"],
-    "neat_generation.py": ["--fraction", "0.01"],
-    "protocol_speed.py": ["--generations", "2", "--episodes", "150", "--champion", "10",
-                          "--population", "10", "--allocators", "ie-own", "thompson", "kalman"],  # fmt: skip
-    "reference_policies.py": ["--episodes", "5", "--kernel-episodes", "200"],
-    "validation_overhead.py": ["--generations", "1"],
-    "warm_start.py": ["--reuse-cache", "--domains", "scheduling", "--allocators", "ie", "kalman"],
+TINY: dict[str, str] = {  # script: the arguments of a tiny run
+    "allocator_comparison.py": "bandits --seeds 2 --kalman-seeds 2",
+    "allocator_overhead.py": "--generations 1",
+    "domain_throughput.py": "--seconds 0.02 --repeats 1",
+    "import_time.py": "--repeats 1",
+    "neat_generation.py": "--fraction 0.01",
+    "protocol_records.py": "--generations 1 --domains scheduling --methods ie",
+    "protocol_speed.py": "--generations 2 --episodes 150 --champion 10 --population 10 "
+    "--allocators ie-own thompson kalman",
+    "reference_policies.py": "--episodes 5 --kernel-episodes 200",
+    "validation_overhead.py": "--generations 1",
+    "warm_start.py": "--reuse-cache --domains scheduling --allocators ie kalman",
 }
 
 
@@ -36,7 +38,7 @@ def test_every_benchmark_has_a_smoke_run() -> None:
 def test_the_benchmark_runs_at_a_tiny_size(script: str) -> None:
     env = {**os.environ, "PYTHONPATH": str(BENCHMARKS.parent), "OPENBLAS_NUM_THREADS": "1"}
     done = subprocess.run(
-        [sys.executable, str(BENCHMARKS / script), *TINY[script]],
+        [sys.executable, str(BENCHMARKS / script), *TINY[script].split()],
         capture_output=True,
         text=True,
         env=env,

@@ -50,7 +50,7 @@ class StatsRecord(NamedTuple):
     state that compiled rules read (:mod:`evalloc.allocators.compiled_rule`). The
     arrays are the statistics' own: nothing is copied, nothing needs writing back."""
 
-    count: np.ndarray  # (K,) int64: episodes observed per candidate
+    counts: np.ndarray  # (K,) int64: episodes observed per candidate (RunningStats.count)
     mean: np.ndarray  # (K,) float64: sample mean per candidate (0 where count == 0)
     m2: np.ndarray  # (K,) float64: sum of squared deviations, times m2_scale ** 2
     pending: np.ndarray  # (K,) int64: picks not yet observed
@@ -596,7 +596,7 @@ def warm_up_pick(stats: Any, warm: np.ndarray, cursor: np.ndarray) -> int:
     spent = stats.counters[SPENT]
     if not (c < m or spent == 0):
         return AFTER_WARM_UP
-    while c < m and stats.count[warm[c]] + stats.pending[warm[c]] > 0:
+    while c < m and stats.counts[warm[c]] + stats.pending[warm[c]] > 0:
         c += 1
     if c >= m and spent > 0:
         cursor[0] = c

@@ -45,7 +45,6 @@ from typing import Any
 
 import numba
 import numpy as np
-from numba.core import types
 from numba.extending import overload
 
 from evalloc.allocators.base import (
@@ -90,8 +89,8 @@ def register(
     if state_type._fields[:1] != ("stats",):  # type: ignore[attr-defined]
         raise ValueError(f"{state_type.__name__}'s first field must be stats, a StatsRecord")
 
-    def mine(state: Any) -> bool:
-        return isinstance(state, types.NamedTuple) and state.instance_class is state_type
+    def mine(state: Any) -> bool:  # a numba type: a NamedTuple of this class?
+        return getattr(state, "instance_class", None) is state_type
 
     # (numba wants the implementation's signature, annotations included, to be the
     # typing function's.)
@@ -121,7 +120,7 @@ def answer(stats: Any, i: int, x: float) -> None:
     counters = stats.counters
     stats.pending[i] += 1
     counters[N_PENDING] += 1
-    c = _answer_pick(stats.count, stats.mean, stats.m2, stats.pending, stats.totals, i, x)
+    c = _answer_pick(stats.counts, stats.mean, stats.m2, stats.pending, stats.totals, i, x)
     counters[SPENT] += 1
     counters[N_PENDING] -= 1
     if c == 1:

@@ -79,7 +79,7 @@ def _choose_compiled(state: EpsilonGreedyState, rng: np.random.Generator) -> int
     n = state.score.shape[0]
     if rng.random() < state.epsilon or state.stats.counters[N_OBSERVED] == 0:
         return min(int(rng.random() * n), n - 1)
-    return np.argmax(state.score)
+    return int(np.argmax(state.score))
 
 
 @numba.njit(cache=True)

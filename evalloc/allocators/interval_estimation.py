@@ -169,7 +169,14 @@ def _choose_compiled(state: IntervalEstimationState, rng: np.random.Generator) -
     if sigma < 0.0:
         return compiled_rule.ASK_SHARED_STD
     return _highest_bound(
-        stats.mean, stats.count, stats.pending, stats.m2, stats.totals[1], state.z, sigma, state.own
+        stats.mean,
+        stats.counts,
+        stats.pending,
+        stats.m2,
+        stats.totals[1],
+        state.z,
+        sigma,
+        state.own,
     )
 
 

@@ -256,7 +256,7 @@ def _choose_compiled(state: KnowledgeGradientState, rng: np.random.Generator) ->
     if i != AFTER_WARM_UP:
         return i
     horizon = float(max(s.budget - s.counters[SPENT] - s.counters[N_PENDING] - 1, 0))
-    return _kg_argmax(s.mean, s.count, s.pending, 0.0, 1.0, state.prior.mean, precision, sigma,
+    return _kg_argmax(s.mean, s.counts, s.pending, 0.0, 1.0, state.prior.mean, precision, sigma,
                       horizon, state.mu, state.n)  # fmt: skip
 
 

@@ -29,7 +29,7 @@ so they are told apart instead of being settled by a coin flip.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import numba
 import numpy as np
@@ -87,7 +87,7 @@ class MOSS(PriorAwareAllocator):
     """
 
     name = "moss"
-    state_type: type = MOSSState
+    state_type: ClassVar[type | None] = MOSSState
 
     def __init__(self, c: float = 0.25, skip_z: float | None = 2.0) -> None:
         super().__init__(skip_z=skip_z)
@@ -192,7 +192,7 @@ class AdaUCB(MOSS):
     """
 
     name = "ada-ucb"
-    state_type = AdaUCBState
+    state_type: ClassVar[type | None] = AdaUCBState
 
     def __init__(self, c: float = 0.3, skip_z: float | None = 2.0) -> None:
         super().__init__(c=c, skip_z=skip_z)
@@ -299,7 +299,7 @@ def _moss_choose(state: MOSSState, rng: np.random.Generator) -> int:
     if i != AFTER_WARM_UP:
         return i
     horizon = float(s.budget)
-    return _moss_argmax(s.mean, s.count, s.pending, 0.0, 1.0, state.prior.mean, precision,
+    return _moss_argmax(s.mean, s.counts, s.pending, 0.0, 1.0, state.prior.mean, precision,
                         sigma, state.c, horizon)  # fmt: skip
 
 
@@ -310,7 +310,7 @@ def _ada_choose(state: AdaUCBState, rng: np.random.Generator) -> int:
     if i != AFTER_WARM_UP:
         return i
     horizon = float(s.budget)
-    return _ada_argmax(s.mean, s.count, s.pending, 0.0, 1.0, state.prior.mean, precision,
+    return _ada_argmax(s.mean, s.counts, s.pending, 0.0, 1.0, state.prior.mean, precision,
                        sigma, state.c, horizon, state.n)  # fmt: skip
 
 

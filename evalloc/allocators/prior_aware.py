@@ -238,7 +238,7 @@ def usual_pick(stats: Any, warm: np.ndarray, cursor: np.ndarray, prior: PriorRec
     noise_var = sigma * sigma
     if not prior.given or noise_var <= 0.0:
         return AFTER_WARM_UP, sigma, prior.precision
-    cap = stats.budget / stats.count.shape[0] / noise_var
+    cap = stats.budget / stats.counts.shape[0] / noise_var
     for j in range(prior.precision.shape[0]):
         prior.capped[j] = min(prior.precision[j], cap)
     return AFTER_WARM_UP, sigma, prior.capped

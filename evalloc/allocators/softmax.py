@@ -146,7 +146,7 @@ def _boltzmann_draw(
 def _kept_draw(state: SoftmaxState, u: float) -> int:
     """:func:`_boltzmann_draw` at ``u`` with the weights kept in ``state`` between
     draws: the same weights, sum and pick (see :class:`Softmax`)."""
-    mean, count, weights, tau = state.stats.mean, state.stats.count, state.weights, state.tau
+    mean, count, weights, tau = state.stats.mean, state.stats.counts, state.weights, state.tau
     n = mean.shape[0]
     top = -np.inf
     for i in range(n):

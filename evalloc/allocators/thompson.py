@@ -488,7 +488,7 @@ def _choose_compiled(state: ThompsonState, rng: np.random.Generator) -> int:
     if i != AFTER_WARM_UP:
         return i
     var = sigma * sigma
-    k = s.count.shape[0]
+    k = s.counts.shape[0]
     need = 4 * k + 64
     fresh = _BLOCK * k + need
     u, window = state.uniforms, state.window
@@ -502,7 +502,7 @@ def _choose_compiled(state: ThompsonState, rng: np.random.Generator) -> int:
                 u[rest + j] = rng.random()
             pos, held = 0, rest + fresh
             window[0], window[1] = pos, held
-        arm, after = _thompson_draw(s.mean, s.count, s.m2, s.pending, 0.0, 1.0, 1.0,
+        arm, after = _thompson_draw(s.mean, s.counts, s.m2, s.pending, 0.0, 1.0, 1.0,
                                     state.prior.mean, precision, var, state.prior_dof,
                                     state.clip, state.clip_c, float(s.budget), u[:held], pos,
                                     state.n)  # fmt: skip

@@ -62,7 +62,7 @@ class Uniform(EvaluationAllocator):
 def _choose_compiled(state: UniformState, rng: np.random.Generator) -> int:
     c = state.cursor[0]
     state.cursor[0] = c + 1
-    return c % state.stats.count.shape[0]
+    return c % state.stats.counts.shape[0]
 
 
 @numba.njit(cache=True)
