@@ -126,7 +126,8 @@ def test_write_report_puts_numbers_beside_the_papers(paper_like, tmp_path_factor
     report = write_report(paper_like)
     text = report.path.read_text()
     assert report.path == paper_like / "report" / "report.md"
-    assert len(report.figures) == 4 and all(f.stat().st_size > 1000 for f in report.figures)
+    # Figures 4 and 5 and the paired differences, per domain.
+    assert len(report.figures) == 6 and all(f.stat().st_size > 1000 for f in report.figures)
     for figure in report.figures:
         assert f"figures/{figure.name}" in text
     assert "≈ -52" in text and "≈ -10,100" in text and "≈ -11,100" in text
@@ -168,7 +169,8 @@ def test_allocators_beyond_the_paper_get_figures_of_their_own(paper_like):
     names = sorted(f.name for f in report.figures)
     assert "fig4-moving-average-mountain-car-beyond-the-paper.png" in names
     assert "fig5-cumulative-reward-mountain-car-beyond-the-paper.png" in names
-    assert len(names) == 6  # scheduling has only the paper's allocators
+    assert len(names) == 9  # scheduling has only the paper's allocators
+    assert "paired-difference-mountain-car-beyond-the-paper.png" in names
     # The report keeps its own title (a loop variable once replaced it with the last
     # beyond-the-paper figure's) and names those figures in words.
     text = report.path.read_text()
@@ -219,3 +221,22 @@ def test_scheduling_champion_scores_are_not_tested_against_the_papers_scale(pape
     # Mountain car's absolute champion claim is still judged.
     [car] = [c for c in report.claims if c.domain == "mountain-car" and "-52" in c.text]
     assert car.status in ("held", "did not hold")
+
+
+def test_paired_differences_subtract_the_reference_run_of_the_same_seed(paper_like):
+    from evalloc.experiments.plots import paired_difference_caption, paired_differences
+
+    write_method(paper_like, "mountain-car", "thompson", -100, 30.0, -52.0, seeds=3)
+    report = write_report(paper_like)
+    methods = {m.label: m for m in report.methods["mountain-car"]}
+    ie, thompson = methods["ie"], methods["thompson"]
+    seeds, diff = paired_differences(thompson, ie)
+    assert seeds == [0, 1, 2] and diff.shape == (3, ie.cumulative_x.shape[0])
+    for k, seed in enumerate(seeds):
+        np.testing.assert_array_equal(diff[k], thompson.cumulative[k] - ie.cumulative[seed])
+    # Known levels: thompson -100 and ie -110 per episode, so 10 more per episode.
+    assert diff[:, -1].mean() / EPISODES == pytest.approx(10.0, abs=2.0)
+    text = report.path.read_text()
+    caption = paired_difference_caption(report.methods["mountain-car"], ie)
+    assert caption in text and caption.startswith("Mountain car: each method's cumulative")
+    assert "as the paper's Figure 4." in text and "as the paper's Figure 5;" in text

@@ -2,7 +2,10 @@
 
 From a results folder, :func:`write_report` draws the paper's Figures 4 and 5 per domain
 (:mod:`evalloc.experiments.plots`) for the paper's allocators, and the same figures for
-the allocators beyond the paper on figures of their own (so the paper's stay readable);
+the allocators beyond the paper on figures of their own (so the paper's stay readable),
+each set also as paired differences (each method's cumulative reward minus interval
+estimation's on the same seeds, one panel per method: the curves of Figure 5 lie on
+one line at its scale); every figure comes with the sentence saying what it shows;
 tabulates each method's on-line mean reward per episode and final champion score with
 95% confidence intervals beside the paper's numbers (:mod:`.tables`); runs pairwise
 Student's t-tests on both; and judges the paper's claims (:mod:`.claims`).
@@ -21,7 +24,13 @@ from pathlib import Path
 import numpy as np
 
 from evalloc.experiments.aggregate import MethodRuns, collect
-from evalloc.experiments.plots import DOMAIN_TITLES, plot_curves
+from evalloc.experiments.plots import (
+    DOMAIN_TITLES,
+    display_name,
+    paired_difference_caption,
+    plot_curves,
+    plot_paired_differences,
+)
 from evalloc.experiments.report.claims import Claim, check_claims, paper_methods
 from evalloc.experiments.report.tables import method_table, ttest_table
 from evalloc.experiments.statistics import pairwise_ttests
@@ -92,6 +101,10 @@ def write_report(
                     figure = "Figure 4" if which == "moving" else "Figure 5"
                     figure_title = f"{name}: beyond the paper ({figure}'s axes)"
                 figures.append(plot_curves(shown, which, path, figure_title))
+            reference = _reference(shown)
+            if reference is not None:
+                path = out / "figures" / f"paired-difference-{domain}{suffix}.png"
+                figures.append(plot_paired_differences(shown, reference, path))
     claims = check_claims(methods)
     _write_runs_csv(methods, out / "runs.csv")
     text = _markdown(results, out, methods, claims, rejected, title)
@@ -111,6 +124,52 @@ def _figure_sets(ms: list[MethodRuns], domain: str) -> list[tuple[str, list[Meth
     beyond = [m for m in ms if id(m) not in papers]
     references = [m for m in ours if m.allocator in ("uniform", "ie")]
     return [("", ours), ("-beyond-the-paper", references + beyond)]
+
+
+def _reference(ms: list[MethodRuns]) -> MethodRuns | None:
+    """The method a figure set's paired differences subtract: interval estimation with
+    the paper's settings (the paper's best and the reference of the figures beyond it),
+    else the set's first method; None when the set has a single method."""
+    if len(ms) < 2:
+        return None
+    for m in ms:
+        if m.allocator == "ie" and m.label == "ie":
+            return m
+    return ms[0]
+
+
+CAPTIONS = {
+    "fig4-moving-average": (
+        "{name}{beyond}: reward per episode, averaged over the last {window:,} episodes, "
+        "of each method (mean and 95% confidence band over runs), as the paper's Figure 4."
+    ),
+    "fig5-cumulative-reward": (
+        "{name}{beyond}: cumulative reward of each method (mean and 95% confidence band "
+        "over runs), as the paper's Figure 5; the paired differences below tell methods "
+        "apart where these curves overlap."
+    ),
+}
+
+
+def _figure_lines(ms: list[MethodRuns], domain: str) -> list[str]:
+    """Every figure of a domain in the report, each with the sentence saying what it shows."""
+    name = DOMAIN_TITLES.get(domain, domain)
+    lines: list[str] = []
+    for suffix, shown in _figure_sets(ms, domain):
+        beyond = ", beyond the paper" if suffix else ""
+        for stem, caption in CAPTIONS.items():
+            text = caption.format(name=name, beyond=beyond, window=shown[0].window)
+            lines += [f"![{name}{beyond}](figures/{stem}-{domain}{suffix}.png)", "", text, ""]
+        reference = _reference(shown)
+        if reference is not None:
+            lines += [
+                f"![{name}{beyond}: paired differences against {display_name(reference)}]"
+                f"(figures/paired-difference-{domain}{suffix}.png)",
+                "",
+                paired_difference_caption(shown, reference),
+                "",
+            ]
+    return lines
 
 
 def _write_runs_csv(methods: dict[str, list[MethodRuns]], path: Path) -> None:
@@ -201,16 +260,7 @@ def _markdown(
         lines += [
             f"## {name}",
             "",
-            *[
-                line
-                for suffix, _ in _figure_sets(ms, domain)
-                for stem in ("fig4-moving-average", "fig5-cumulative-reward")
-                for line in (
-                    f"![{name}{', beyond the paper' if suffix else ''}]"
-                    f"(figures/{stem}-{domain}{suffix}.png)",
-                    "",
-                )
-            ],
+            *_figure_lines(ms, domain),
             method_table(ms, domain),
             "",
             f"Pairwise t-tests, on-line reward per episode ({name}):",
