@@ -157,9 +157,9 @@ class Grid:
         searchers: searcher components.
         allocators: allocator components.
         seeds: the runs' seeds (each method runs once per seed).
-        population, generations, episodes_per_generation, champion_episodes, prior,
-            prior_params, episode_workers, total_episodes, budget: as in
-            :class:`~evalloc.experiments.config.RunConfig`, the same for every run.
+        population, generations, episodes_per_generation, champion_episodes: as in
+            :class:`~evalloc.experiments.config.RunConfig`, the same for every run;
+            so are prior, prior_params, episode_workers, total_episodes and budget.
     """
 
     domains: tuple[str, ...]
