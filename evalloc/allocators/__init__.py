@@ -30,6 +30,7 @@ from evalloc.allocators.moss import MOSS, AdaUCB
 from evalloc.allocators.softmax import Softmax
 from evalloc.allocators.thompson import ThompsonSampling
 from evalloc.allocators.uniform import Uniform
+from evalloc.core import checks
 
 ALLOCATORS: dict[str, type[EvaluationAllocator]] = {
     cls.name: cls
@@ -58,7 +59,7 @@ def make_allocator(name: str, **params: Any) -> EvaluationAllocator:
     """The allocator registered as ``name``, built with ``params``.
 
     Args:
-        name: a key of :data:`ALLOCATORS` ("uniform", "egreedy", "softmax", "ie").
+        name: a key of :data:`ALLOCATORS`: {names}.
         **params: its constructor arguments, e.g. ``tau=50`` for softmax.
 
     Returns:
@@ -69,19 +70,15 @@ def make_allocator(name: str, **params: Any) -> EvaluationAllocator:
             the allocator does not allow; the message lists what is allowed.
     """
     cls = _lookup(name)
-    allowed = allocator_params(name)
-    described = ", ".join(_describe(p) for p in allowed.values()) or "none"
-    unknown = sorted(set(params) - set(allowed))
-    if unknown:
-        raise ValueError(
-            f"allocator {name!r} has no parameter {', '.join(unknown)}; allowed: {described}"
-        )
-    missing = [k for k, p in allowed.items() if p.default is p.empty and k not in params]
-    if missing:
-        raise ValueError(
-            f"allocator {name!r} needs {', '.join(missing)} (no default); allowed: {described}"
-        )
+    checks.keywords(f"allocator {name!r}", params, allocator_params(name))
     return cls(**params)
+
+
+# The names are filled in from the registry, so help(make_allocator) lists every
+# allocator, including ones added later.
+make_allocator.__doc__ = (make_allocator.__doc__ or "").replace(
+    "{names}", ", ".join(f'"{n}"' for n in ALLOCATORS)
+)
 
 
 def _lookup(name: str) -> type[EvaluationAllocator]:
@@ -91,10 +88,6 @@ def _lookup(name: str) -> type[EvaluationAllocator]:
         raise ValueError(
             f"unknown allocator {name!r}; known: {', '.join(sorted(ALLOCATORS))}"
         ) from None
-
-
-def _describe(p: inspect.Parameter) -> str:
-    return p.name if p.default is p.empty else f"{p.name}={p.default!r}"
 
 
 __all__ = [

@@ -23,10 +23,12 @@ its own copy of counts.
 
 from __future__ import annotations
 
+import functools
 import inspect
 import math
 import operator
-from abc import ABCMeta, abstractmethod
+from abc import ABC, abstractmethod
+from collections.abc import Callable
 from typing import Any, ClassVar
 
 import numba
@@ -185,37 +187,35 @@ class RunningStats:
         return Estimates(mean=mean, count=count, std=std, sem=sem)
 
 
-class _CheckedConstruction(ABCMeta):
-    """Constructing an allocator with a missing or unknown argument raises a
-    ``ValueError`` that lists the parameters (as ``make_allocator`` does), not
-    Python's bare ``TypeError``."""
+def _checked_init(init: Callable[..., None]) -> Callable[..., None]:
+    """``init`` behind a check that turns a missing or unknown argument into a
+    ``ValueError`` listing the parameters (as ``make_allocator`` does), not Python's
+    bare ``TypeError``. ``functools.wraps`` keeps the signature readable:
+    ``inspect.signature`` and ``help()`` follow ``__wrapped__`` to ``init``'s own."""
+    signature = inspect.signature(init)
+    params = {k: p for k, p in signature.parameters.items() if k != "self"}
+    positional = [
+        k for k, p in params.items() if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)
+    ]
 
-    def __call__(cls, *args: Any, **kwargs: Any) -> Any:
-        signature = inspect.signature(cls.__init__)  # type: ignore[misc]
+    @functools.wraps(init)
+    def checked(self: EvaluationAllocator, *args: Any, **kwargs: Any) -> None:
         try:
-            signature.bind(None, *args, **kwargs)
+            signature.bind(self, *args, **kwargs)
         except TypeError as err:
-            raise ValueError(_construction_error(cls.__name__, signature, kwargs, err)) from None
-        return super().__call__(*args, **kwargs)
+            name = type(self).__name__
+            given = [*positional[: len(args)], *kwargs]
+            problem = checks.keyword_problem(name, given, params)
+            if problem is None:  # e.g. too many positional arguments
+                problem = f"{name}: {err}; allowed: {checks.parameter_list(params)}"
+            raise ValueError(problem) from None
+        init(self, *args, **kwargs)
+
+    checked.__checks_arguments__ = True  # type: ignore[attr-defined]
+    return checked
 
 
-def _construction_error(
-    name: str, signature: inspect.Signature, kwargs: dict[str, Any], err: TypeError
-) -> str:
-    params = [p for p in signature.parameters.values() if p.name != "self"]
-    allowed = ", ".join(
-        p.name if p.default is p.empty else f"{p.name}={p.default!r}" for p in params
-    )
-    unknown = sorted(set(kwargs) - {p.name for p in params})
-    if unknown:
-        return f"{name} has no parameter {', '.join(unknown)}; allowed: {allowed or 'none'}"
-    missing = [p.name for p in params if p.default is p.empty and p.name not in kwargs]
-    if missing and "missing" in str(err):
-        return f"{name} needs {', '.join(missing)} (no default); allowed: {allowed or 'none'}"
-    return f"{name}: {err}; allowed: {allowed or 'none'}"
-
-
-class EvaluationAllocator(metaclass=_CheckedConstruction):
+class EvaluationAllocator(ABC):
     """Decides which candidate of a generation is evaluated next.
 
     Hyperparameters are constructor arguments, validated there. :meth:`start` begins
@@ -241,6 +241,14 @@ class EvaluationAllocator(metaclass=_CheckedConstruction):
     #: True for rules that evaluate every candidate once, in index order, first.
     warms_up: ClassVar[bool] = False
 
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        """Put every constructor a subclass defines behind :func:`_checked_init`."""
+        super().__init_subclass__(**kwargs)
+        init = cls.__dict__.get("__init__")
+        if init is not None and not getattr(init, "__checks_arguments__", False):
+            cls.__init__ = _checked_init(init)
+
+    @_checked_init
     def __init__(self) -> None:
         # An empty generation stands for "not started": its budget of 0 sends select()
         # and observe() to their error branches, so the hot path needs no extra test.
@@ -408,10 +416,10 @@ class EvaluationAllocator(metaclass=_CheckedConstruction):
     def _choose(self, rng: np.random.Generator) -> int:
         """The rule: which candidate next. Called only with budget left."""
 
-    def _on_start(self, prior: Prior | None) -> None:
+    def _on_start(self, prior: Prior | None) -> None:  # noqa: B027 (an optional hook)
         """Set up per-generation state; ``self._stats`` is fresh."""
 
-    def _on_observe(self, i: int, x: float) -> None:
+    def _on_observe(self, i: int, x: float) -> None:  # noqa: B027 (an optional hook)
         """React to return ``x`` of candidate ``i``, after the statistics took it."""
 
     def _not_started(self, what: str) -> str:

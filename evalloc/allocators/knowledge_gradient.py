@@ -35,7 +35,7 @@ import numpy as np
 from scipy.stats import norm
 
 from evalloc.allocators.base import Prior
-from evalloc.allocators.prior_aware import PriorAwareAllocator, standardized
+from evalloc.allocators.prior_aware import PriorAwareAllocator, shrunk_mean, standardized
 
 _SQRT2 = math.sqrt(2.0)
 _INV_SQRT2PI = 1.0 / math.sqrt(2.0 * math.pi)
@@ -197,7 +197,7 @@ def _kg_argmax(
             n[i] = -1.0  # not eligible
             continue
         x = standardized(mean[i], n_obs, center, inv_scale, plain)
-        m = (n0 * prior_mean[i] + n_obs * x) / (n0 + n_obs)
+        m = shrunk_mean(n0, prior_mean[i], n_obs, x)
         mu[i] = m
         n[i] = n0 + n_obs + pending[i]
         if m > first:

@@ -34,7 +34,7 @@ import numba
 import numpy as np
 
 from evalloc.allocators.base import Prior
-from evalloc.allocators.prior_aware import PriorAwareAllocator, standardized
+from evalloc.allocators.prior_aware import PriorAwareAllocator, shrunk_mean, standardized
 from evalloc.core import checks
 
 
@@ -129,9 +129,9 @@ def _moss_argmax(
         if n_obs == 0 and n0 <= 0.0:
             continue
         m = standardized(mean[i], n_obs, center, inv_scale, plain)
-        mu = (n0 * prior_mean[i] + n_obs * m) / (n0 + n_obs)
+        mu = shrunk_mean(n0, prior_mean[i], n_obs, m)
         n = n0 + n_obs + pending[i]
-        index = mu + sigma * math.sqrt(c * max(0.0, math.log(horizon / (k * n))) / n)  # Eq. (9.1)
+        index = ucb_index(mu, sigma, c, horizon, k * n, n)  # Eq. (9.1)
         if index > best_index:
             best = i
             best_index = index
@@ -192,7 +192,7 @@ class AdaUCB(MOSS):
         sigma = s.shared_std()
         n0, mu, eligible = self._shrunk_means(sigma)
         n = np.where(eligible, n0 + s.count + s.pending, 0.0)
-        h = np.minimum(n[:, None], np.sqrt(n[:, None] * n[None, :])).sum(axis=1)
+        h = ada_confidence_reference(n)
         with np.errstate(divide="ignore", invalid="ignore"):
             bonus = sigma * np.sqrt(self.c * np.maximum(0.0, np.log(s.budget / h)) / n)
         return np.where(eligible, mu + bonus, -np.inf)
@@ -215,33 +215,61 @@ def _ada_argmax(
     horizon: float,
     n: np.ndarray,
 ) -> int:
-    """argmax of the Ada-UCB index; ``H_i`` in O(K log K) from sorted counts:
-    ``H_i = n_i #{j: n_j >= n_i} + sqrt(n_i) sum_{j: n_j < n_i} sqrt(n_j)``. Means
-    enter as ``(mean - center) * inv_scale``, as in :func:`_moss_argmax`."""
+    """argmax of the Ada-UCB index, ``H_i`` from :func:`ada_confidence`. Means enter
+    as ``(mean - center) * inv_scale``, as in :func:`_moss_argmax`."""
     k = mean.shape[0]
     s2 = sigma * sigma
     plain = center == 0.0 and inv_scale == 1.0
     for i in range(k):
         n0 = prior_precision[i] * s2
         n[i] = n0 + count[i] + pending[i] if (count[i] > 0 or n0 > 0.0) else 0.0
-    ranked = np.sort(n)
-    root_prefix = np.zeros(k + 1)
-    for r in range(k):
-        root_prefix[r + 1] = root_prefix[r] + math.sqrt(ranked[r])
+    ranked, root_prefix = ada_ranks(n)
     best = -1
     best_index = -np.inf
     for i in range(k):
         ni = n[i]
         if ni <= 0.0:
             continue
-        r = np.searchsorted(ranked, ni)  # first rank with n_j >= n_i
-        h = ni * (k - r) + math.sqrt(ni) * root_prefix[r]
         n_obs = count[i]
         n0 = prior_precision[i] * s2
         m = standardized(mean[i], n_obs, center, inv_scale, plain)
-        mu = (n0 * prior_mean[i] + n_obs * m) / (n0 + n_obs)
-        index = mu + sigma * math.sqrt(c * max(0.0, math.log(horizon / h)) / ni)
+        mu = shrunk_mean(n0, prior_mean[i], n_obs, m)
+        index = ucb_index(mu, sigma, c, horizon, ada_confidence(ni, ranked, root_prefix), ni)
         if index > best_index:
             best = i
             best_index = index
     return best
+
+
+@numba.njit(cache=True, inline="always")
+def ucb_index(mu: float, sigma: float, c: float, horizon: float, h: float, n: float) -> float:
+    """The horizon-aware index ``mu + sigma sqrt(c max(0, log(e / H)) / n)`` that MOSS
+    (``H = K n``, Eq. 9.1), Ada-UCB (``H = H_i``) and Thompson sampling's clip share."""
+    return mu + sigma * math.sqrt(c * max(0.0, math.log(horizon / h)) / n)
+
+
+@numba.njit(cache=True)
+def ada_ranks(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The effective counts sorted, and the prefix sums of their square roots: what
+    :func:`ada_confidence` reads, built once per pick in O(K log K)."""
+    k = n.shape[0]
+    ranked = np.sort(n)
+    root_prefix = np.zeros(k + 1)
+    for r in range(k):
+        root_prefix[r + 1] = root_prefix[r] + math.sqrt(ranked[r])
+    return ranked, root_prefix
+
+
+@numba.njit(cache=True, inline="always")
+def ada_confidence(ni: float, ranked: np.ndarray, root_prefix: np.ndarray) -> float:
+    """Ada-UCB's ``H_i = sum_j min(n_i, sqrt(n_i n_j))`` (Lattimore 2018) in O(log K),
+    from :func:`ada_ranks`: ``n_i #{j: n_j >= n_i} + sqrt(n_i) sum_{j: n_j < n_i}
+    sqrt(n_j)``."""
+    r = np.searchsorted(ranked, ni)  # first rank with n_j >= n_i
+    return ni * (ranked.shape[0] - r) + math.sqrt(ni) * root_prefix[r]
+
+
+def ada_confidence_reference(n: np.ndarray) -> np.ndarray:
+    """(K,) ``H_i = sum_j min(n_i, sqrt(n_i n_j))`` in plain numpy, O(K^2): the
+    readable reference for :func:`ada_confidence`."""
+    return np.minimum(n[:, None], np.sqrt(n[:, None] * n[None, :])).sum(axis=1)

@@ -65,6 +65,15 @@ def standardized(x: float, n: float, center: float, inv_scale: float, plain: boo
     return (x - center) * inv_scale if n > 0 else 0.0
 
 
+@numba.njit(cache=True, inline="always")
+def shrunk_mean(n0: float, prior_mean: float, n: float, x: float) -> float:
+    """The posterior mean of a candidate with mean ``x`` of ``n`` episodes and a prior
+    mean worth ``n0`` pseudo-episodes: ``(n0 m + n xbar) / (n0 + n)`` (the conjugate
+    normal update; Murphy 2007, Eq. 86, ``kappa_0 = n0``). The one copy the compiled
+    index rules share; :meth:`PriorAwareAllocator._shrunk_means` is its numpy form."""
+    return (n0 * prior_mean + n * x) / (n0 + n)
+
+
 class PriorAwareAllocator(WarmUpAllocator):
     """Base for allocators that use a :class:`Prior`: a warm-up that may skip weak
     lineages, and the prior as Gaussian pseudo-observations.

@@ -55,7 +55,13 @@ import numba
 import numpy as np
 
 from evalloc.allocators.base import Prior
-from evalloc.allocators.prior_aware import PriorAwareAllocator, standardized
+from evalloc.allocators.moss import (
+    ada_confidence,
+    ada_confidence_reference,
+    ada_ranks,
+    ucb_index,
+)
+from evalloc.allocators.prior_aware import PriorAwareAllocator, shrunk_mean, standardized
 from evalloc.core import checks
 
 _BLOCK = 64  # selects' worth of uniforms fetched from the generator at a time
@@ -169,19 +175,13 @@ class ThompsonSampling(PriorAwareAllocator):
         k = s.n_candidates
         if self.clip is None:
             return np.full(k, np.inf)
-        var = s.shared_std() ** 2
-        kappa0 = self._precision(var) * var
-        kappa = kappa0 + s.count
-        n = np.where(kappa > 0.0, kappa + s.pending, 0.0)
-        if self.clip == "moss":
-            h = k * n
-        else:
-            h = np.minimum(n[:, None], np.sqrt(n[:, None] * n[None, :])).sum(axis=1)
-        eligible = (kappa > 0.0) & (n > 0.0)
+        sigma = s.shared_std()
+        n0, mu, eligible = self._shrunk_means(sigma)
+        n = np.where(eligible, n0 + s.count + s.pending, 0.0)
+        h = k * n if self.clip == "moss" else ada_confidence_reference(n)
         with np.errstate(divide="ignore", invalid="ignore"):
-            mu = (kappa0 * self._prior_mean + s.count * s.mean) / kappa
             width = np.sqrt(self.clip_c * np.maximum(0.0, np.log(s.budget / h)) / n)
-        return np.where(eligible, mu + math.sqrt(var) * width, -np.inf)
+        return np.where(eligible & (n > 0.0), mu + sigma * width, -np.inf)
 
     def posterior(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The Normal-Gamma posterior parameters, Eq. 86-89, in plain numpy.
@@ -282,18 +282,16 @@ def _effective_counts(
     clip: int,
     n_eff: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Fill ``n_eff`` (prior, episodes and pending picks; 0 without a return or prior) and
-    return it sorted with the prefix sums of its square roots (Ada-UCB's H_i)."""
+    """Fill ``n_eff`` (prior, episodes and pending picks; 0 without a return or prior);
+    for Ada-UCB's clip (``clip == 2``) return :func:`~evalloc.allocators.moss.ada_ranks`
+    of it (what ``H_i`` reads)."""
     k = count.shape[0]
     for i in range(k):
         kappa0 = prior_precision[i] * noise_var
         n_eff[i] = kappa0 + count[i] + pending[i] if kappa0 + count[i] > 0.0 else 0.0
-    ranked = np.sort(n_eff)
-    root_prefix = np.zeros(k + 1)
     if clip == 2:
-        for r in range(k):
-            root_prefix[r + 1] = root_prefix[r] + math.sqrt(ranked[r])
-    return ranked, root_prefix
+        return ada_ranks(n_eff)
+    return n_eff, np.zeros(k + 1)  # only Ada-UCB's clip reads them
 
 
 @numba.njit(cache=True, inline="always")
@@ -310,12 +308,8 @@ def _clip_bound(
 ) -> float:
     """The index a draw is clipped at: MOSS's (``clip == 1``, H = K n_i) or Ada-UCB's
     (``clip == 2``, H_i = sum_j min(n_i, sqrt(n_i n_j)))."""
-    if clip == 1:
-        h = k * ni
-    else:
-        r = np.searchsorted(ranked, ni)
-        h = ni * (k - r) + math.sqrt(ni) * root_prefix[r]
-    return mu + sigma * math.sqrt(clip_c * max(0.0, math.log(horizon / h)) / ni)
+    h = k * ni if clip == 1 else ada_confidence(ni, ranked, root_prefix)
+    return ucb_index(mu, sigma, clip_c, horizon, h, ni)
 
 
 @numba.njit(cache=True)
@@ -341,7 +335,7 @@ def _clip_bounds(
         kappa0 = prior_precision[i] * noise_var
         kappa = kappa0 + count[i]
         if kappa > 0.0 and n_eff[i] > 0.0:
-            mu = (kappa0 * prior_mean[i] + count[i] * mean[i]) / kappa
+            mu = shrunk_mean(kappa0, prior_mean[i], count[i], mean[i])
             out[i] = _clip_bound(mu, sigma, n_eff[i], k, clip, clip_c, horizon, ranked, root_prefix)
     return out
 
@@ -384,10 +378,10 @@ def _thompson_draw(
     first = -1
     first_mu = -np.inf
     for i in range(k):
-        kappa = prior_precision[i] * noise_var + count[i]
-        if kappa > 0.0:
+        kappa0 = prior_precision[i] * noise_var
+        if kappa0 + count[i] > 0.0:
             x = standardized(mean[i], count[i], center, inv_scale, plain)
-            m = (prior_precision[i] * noise_var * prior_mean[i] + count[i] * x) / kappa
+            m = shrunk_mean(kappa0, prior_mean[i], count[i], x)
             if m > first_mu:
                 first, first_mu = i, m
     best = -1
@@ -407,7 +401,7 @@ def _thompson_draw(
         if not kappa > 0.0:
             continue
         x = standardized(mean[i], n, center, inv_scale, plain)
-        mu = (kappa0 * prior_mean[i] + n * x) / kappa  # Eq. (86)
+        mu = shrunk_mean(kappa0, prior_mean[i], n, x)  # Eq. (86)
         bound = np.inf
         if clip > 0:  # MOTS: never more optimistic than the index
             ni = n_eff[i]

@@ -15,9 +15,10 @@ constructors; hot loops carry no checks.
 
 from __future__ import annotations
 
+import inspect
 import math
 import operator
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
@@ -123,6 +124,50 @@ def instance(value: Any, name: str, kind: type | tuple[type, ...], what: str) ->
     if not isinstance(value, kind):
         raise ValueError(f"{name} must be {what}, got {value!r}")
     return value
+
+
+def keyword_problem(
+    owner: str, given: Iterable[str], allowed: Mapping[str, inspect.Parameter]
+) -> str | None:
+    """What is wrong with keyword arguments ``given`` for ``owner``'s parameters
+    ``allowed``, or None: an unknown name first, else a missing one without a default.
+
+    The one wording for every constructor and registry (allocators, searchers): the
+    message lists what is allowed, with the defaults::
+
+        Softmax has no parameter temperature; allowed: tau
+        allocator 'ie' needs alpha (no default); allowed: alpha
+
+    Args:
+        owner: who takes the parameters, as the message names it.
+        given: the keyword names passed.
+        allowed: the parameters (name to ``inspect.Parameter``; ``self`` excluded).
+    """
+    names = set(given)
+    listed = parameter_list(allowed)
+    unknown = sorted(names - set(allowed))
+    if unknown:
+        return f"{owner} has no parameter {', '.join(unknown)}; allowed: {listed}"
+    missing = [k for k, p in allowed.items() if p.default is p.empty and k not in names]
+    if missing:
+        return f"{owner} needs {', '.join(missing)} (no default); allowed: {listed}"
+    return None
+
+
+def parameter_list(allowed: Mapping[str, inspect.Parameter]) -> str:
+    """``"alpha=20, beta"``: the parameters with their defaults, as messages list them
+    (``"none"`` for no parameter)."""
+    listed = ", ".join(
+        p.name if p.default is p.empty else f"{p.name}={p.default!r}" for p in allowed.values()
+    )
+    return listed or "none"
+
+
+def keywords(owner: str, given: Iterable[str], allowed: Mapping[str, inspect.Parameter]) -> None:
+    """Raise the ``ValueError`` of :func:`keyword_problem`, if there is one."""
+    problem = keyword_problem(owner, given, allowed)
+    if problem is not None:
+        raise ValueError(problem)
 
 
 def _explained(allowed: str, why: str | None) -> str:

@@ -160,13 +160,7 @@ def make_searcher(
     population = checks.integer(population, "population", low=1)
     checks.generator(rng)
     cls = entry.load()
-    allowed = searcher_params(name)
-    unknown = sorted(set(params) - set(allowed))
-    if unknown:
-        raise ValueError(
-            f"searcher {name!r} has no parameter {', '.join(unknown)}; "
-            f"allowed: {', '.join(sorted(allowed))}"
-        )
+    checks.keywords(f"searcher {name!r}", params, searcher_params(name))
     if name == "neat":
         from evalloc.searchers.neat import NEATConfig
 
