@@ -246,7 +246,7 @@ class EvaluationAllocator(ABC):
         super().__init_subclass__(**kwargs)
         init = cls.__dict__.get("__init__")
         if init is not None and not getattr(init, "__checks_arguments__", False):
-            cls.__init__ = _checked_init(init)
+            cls.__init__ = _checked_init(init)  # type: ignore[method-assign]
 
     @_checked_init
     def __init__(self) -> None:
