@@ -240,3 +240,4 @@ def test_paired_differences_subtract_the_reference_run_of_the_same_seed(paper_li
     caption = paired_difference_caption(report.methods["mountain-car"], ie)
     assert caption in text and caption.startswith("Mountain car: each method's cumulative")
     assert "as the paper's Figure 4." in text and "as the paper's Figure 5;" in text
+    assert f'`evalloc.experiments.load_results("{paper_like.name}")`' in text

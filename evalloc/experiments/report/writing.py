@@ -254,6 +254,11 @@ def _markdown(
         "plots. The moving average covers full windows only: its first point is at the "
         "end of the first window.",
         "",
+        f'These runs as data: `evalloc.experiments.load_results("{_shown(results)}")` gives '
+        "one row per run (every setting, the summary, the code commit; a pandas DataFrame "
+        'when pandas is installed), `table="generations"` one row per generation and '
+        "`episodes=True` every episode's return.",
+        "",
     ]
     for domain, ms in methods.items():
         name = DOMAIN_TITLES.get(domain, domain)
