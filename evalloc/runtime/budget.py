@@ -44,15 +44,6 @@ from evalloc.core.records import Prior
 BUDGETS = ("fixed", "adaptive")
 
 
-def expected_max_normal(k: int) -> float:
-    """E[max of k independent standard normals], by Blom's approximation
-    ``Phi^-1((k - 0.375) / (k + 0.25))`` (Blom 1958; within 0.01 of the exact value for
-    k >= 2 and exact, 0, for k = 1)."""
-    from scipy.special import ndtri
-
-    return float(ndtri((k - 0.375) / (k + 0.25))) if k > 1 else 0.0
-
-
 class FixedBudget:
     """The paper's protocol: ``generations`` generations of ``e`` episodes each.
 
@@ -97,15 +88,15 @@ class AdaptiveBudget:
     """A total of ``total_episodes`` episodes; each generation ends by a rule, at most
     ``cap`` episodes long (plus a final remainder shorter than a warm-up).
 
-    The rule (docs/design.md, "When a generation ends"): after the warm-up, and then
-    after every further chunk of one episode per candidate, end the generation when the
-    allocator's best candidate, its estimate shrunk toward the generation's mean by the
-    noise it carries, is worth less per episode than a new generation of the same
-    length would be: its mean child (plus the run's improvement per generation so far)
-    for the warm-up, then the expected true value of the best-measured of K children.
-    Everything is computed from the returns (and the prior, when the run has one) in
-    reward units, so an affine change ``a r + b`` (a > 0) of the returns changes no
-    decision, and nothing is tuned per domain.
+    The rule (docs/design.md, "When a generation ends", derives it): after the warm-up,
+    and then after every further round of one episode per candidate, end the generation
+    when breeding costs no more than a generation gains. The cost is the incumbent's
+    lead over the mean child (its estimate shrunk by the noise it carries) lost during a
+    new generation's warm-up and to its misidentification of the best child; the gain is
+    the improvement of a generation's mean value per generation over the later half of
+    the run so far. Everything is in reward units, computed from the returns (and the
+    prior, when the run has one), so an affine change ``a r + b`` (a > 0) of the returns
+    changes no decision, and nothing is tuned per domain or searcher.
 
     Args:
         total_episodes: ``N``, the run's on-line episodes, at least 1.
@@ -125,8 +116,7 @@ class AdaptiveBudget:
         self._in_generation = 0  # episodes spent in it
         self._prior: Prior | None = None
         self._noise: float = math.nan  # the last generation's pooled noise, or NaN
-        self._first_mean: float = math.nan  # the first generation's mean value
-        self._last_mean: float = math.nan  # the last generation's
+        self._means: list[float] = []  # each ended generation's mean value estimate
 
     @property
     def remaining(self) -> int:
@@ -209,10 +199,7 @@ class AdaptiveBudget:
             self._noise = pooled
         evaluated = stats.count > 0
         if evaluated.any():
-            mean = float(stats.mean[evaluated].mean())
-            if math.isnan(self._first_mean):
-                self._first_mean = mean
-            self._last_mean = mean
+            self._means.append(float(stats.mean[evaluated].mean()))
 
     def should_end_generation(self, allocator: EvaluationAllocator) -> bool:
         """Whether the current generation should end now (docs/design.md derives it).
@@ -233,21 +220,28 @@ class AdaptiveBudget:
         centre, spread = self._child_distribution(means, counts, sigma)
         # The incumbent: the best posterior mean (estimates shrunk toward the centre).
         weight = spread**2 / (spread**2 + sigma**2 / counts) if spread > 0 else 0 * counts
-        incumbent = float(np.max(centre + weight * (means - centre)))
-        # The target: a new generation as long as this one has been so far.
-        length = self._in_generation
-        k = self._n
-        per_candidate = length / k
-        identified = spread / math.sqrt(spread**2 + sigma**2 / per_candidate) if spread else 0.0
-        best_child = spread * expected_max_normal(k) * identified
-        target = centre + self._drift() + best_child * max(length - k, 0) / length
-        return incumbent < target
+        lead = float(np.max(weight * (means - centre)))  # incumbent - mean child
+        drift = self._drift()
+        if drift is None:
+            return True  # too early to know how fast breeding improves: learn it
+        # A new generation as long as this one so far (L episodes) earns the mean child
+        # plus the drift over its warm-up, then the best-measured child: the incumbent's
+        # lead times the share of it that L / K episodes per child identify.
+        length, k = self._in_generation, self._n
+        identified = spread / math.sqrt(spread**2 + sigma**2 * k / length) if spread else 0.0
+        cost = lead * (1.0 - identified * (length - k) / length)
+        # Breed when that beats the incumbent; at a tie breeding costs nothing.
+        return cost <= drift
 
-    def _drift(self) -> float:
-        """The run's mean improvement per generation so far (0 before two have ended)."""
-        if self.generations <= 2 or math.isnan(self._first_mean):
-            return 0.0
-        return (self._last_mean - self._first_mean) / (self.generations - 2)
+    def _drift(self) -> float | None:
+        """The improvement per generation of a generation's mean value, over the later
+        half of the generations ended so far (None before two have ended): recent enough
+        to fall as the search converges, long enough not to follow one generation."""
+        means = self._means
+        if len(means) < 2:
+            return None
+        first = len(means) // 2 if len(means) >= 4 else 0
+        return (means[-1] - means[first]) / (len(means) - 1 - first)
 
     def _child_distribution(
         self, means: np.ndarray, counts: np.ndarray, sigma: float

@@ -13,7 +13,7 @@ import pytest
 from evalloc.allocators import make_allocator
 from evalloc.domains import get_domain
 from evalloc.runtime import run_inline, run_online
-from evalloc.runtime.budget import AdaptiveBudget, FixedBudget, expected_max_normal, make_budget
+from evalloc.runtime.budget import AdaptiveBudget, FixedBudget, make_budget
 from evalloc.runtime.compiled import GenerationRunner
 from evalloc.searchers import SEARCHERS, make_searcher
 
@@ -160,12 +160,6 @@ def test_the_rule_is_invariant_to_affine_changes_of_the_returns():
             true = true + 0.3
         decisions.append(made)
     assert decisions[0] == decisions[1] == decisions[2]
-
-
-def test_expected_max_normal_matches_a_simulation():
-    draws = np.random.default_rng(0).normal(size=(200_000, 20)).max(axis=1).mean()
-    assert expected_max_normal(20) == pytest.approx(draws, abs=0.01)
-    assert expected_max_normal(1) == 0.0
 
 
 @pytest.mark.parametrize("domain_name", ["mountain-car", "scheduling"])
