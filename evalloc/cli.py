@@ -33,6 +33,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from evalloc import paper
 from evalloc.paper import SIZES as PAPER_SIZES
 
 EXIT_USAGE = 2
@@ -270,10 +271,28 @@ def _seconds_value(text: str) -> float:
     return value
 
 
+def _paper_settings() -> str:
+    """The paper's allocator settings in words, from :mod:`evalloc.paper`: "epsilon
+    0.25; tau 50 in mountain-car, 500 in scheduling; alpha 20"."""
+    parts = []
+    for allocator in paper.ALLOCATORS:
+        values: dict[str, dict[str, Any]] = {}
+        for domain, params in paper.SETTINGS.get(allocator, {}).items():
+            for key, value in params.items():
+                values.setdefault(key, {})[domain] = value
+        for key, by_domain in values.items():
+            if len(set(by_domain.values())) == 1:
+                parts.append(f"{key} {next(iter(by_domain.values())):g}")
+            else:
+                parts.append(f"{key} " + ", ".join(f"{v:g} in {d}" for d, v in by_domain.items()))
+    return "; ".join(parts)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``evalloc`` argument parser."""
     from evalloc import __version__
-    from evalloc.experiments.grid import REDUCED
+
+    REDUCED = paper.REDUCED
 
     parser = argparse.ArgumentParser(
         prog="evalloc",
@@ -291,11 +310,12 @@ def build_parser() -> argparse.ArgumentParser:
         "domain, one seed) and write DIR/summary.json (online_mean_return, "
         "champion_mean_return, episodes, wall_seconds) beside the episode records "
         "(returns.npy, choices.npy, champion_returns.npy, generations.csv). Allocator "
-        "parameters default to the paper's setting for the domain (epsilon 0.25; tau "
-        "50 in mountain car, 500 in scheduling; alpha 20).",
+        f"parameters default to the paper's setting for the domain ({_paper_settings()}).",
     )
     run.add_argument("--domain", required=True, help="mountain-car or scheduling")
-    run.add_argument("--searcher", default="neat", help="neat (default), cma, es or pgpe")
+    run.add_argument(
+        "--searcher", default=paper.SEARCHER, help=f"{paper.SEARCHER} (default), cma, es or pgpe"
+    )
     run.add_argument(
         "--allocator",
         required=True,
@@ -355,12 +375,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--spec", type=Path, default=None, help="a JSON grid file (instead of the flags below)"
     )
     grid.add_argument("--domain", nargs="+", default=None, help="domains (default: both)")
-    grid.add_argument("--searcher", nargs="+", default=None, help="searchers (default: neat)")
+    grid.add_argument(
+        "--searcher", nargs="+", default=None, help=f"searchers (default: {paper.SEARCHER})"
+    )
     grid.add_argument(
         "--allocator",
         nargs="+",
         default=None,
-        help="allocators (default: uniform egreedy softmax ie)",
+        help=f"allocators (default: {' '.join(paper.ALLOCATORS)})",
     )
     grid.add_argument(
         "--param",
@@ -384,7 +406,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=positive,
         metavar="N",
         default=None,
-        help="runs per method: seeds 0..N-1 (default 25)",
+        help=f"runs per method: seeds 0..N-1 (default {paper.RUNS})",
     )
     _add_sizes(grid, {})
     _add_budget(grid)
@@ -415,7 +437,9 @@ def build_parser() -> argparse.ArgumentParser:
         "softmax and interval-estimation allocators in both domains) and write the "
         "report. Without arguments: a reduced protocol that finishes in a few minutes "
         "on two cores and still shows the paper's effect; --full: the paper's protocol "
-        "(100 generations x 10,000 episodes x 25 runs x 4 allocators x 2 domains). The "
+        f"({paper.GENERATIONS} generations x {paper.EPISODES_PER_GENERATION:,} episodes x "
+        f"{paper.RUNS} runs x {len(paper.ALLOCATORS)} allocators x {len(paper.DOMAINS)} "
+        "domains). The "
         f"reduced protocol: population {REDUCED['population']}, {REDUCED['generations']} "
         f"generations x {REDUCED['episodes_per_generation']:,} episodes, {REDUCED['runs']} "
         "runs per method. The size flags below override either preset. Resumable: run "
@@ -431,15 +455,15 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.add_argument(
         "--searcher",
         nargs="+",
-        default=["neat"],
-        help="searchers to run the protocol with (default: neat, as the paper)",
+        default=[paper.SEARCHER],
+        help=f"searchers to run the protocol with (default: {paper.SEARCHER}, as the paper)",
     )
     reproduce.add_argument(
         "--runs",
         type=positive,
         metavar="N",
         default=None,
-        help=f"runs (seeds) per method (default {REDUCED['runs']}, or 25 with --full)",
+        help=f"runs (seeds) per method (default {REDUCED['runs']}, or {paper.RUNS} with --full)",
     )
     _add_sizes(
         reproduce,
@@ -503,17 +527,18 @@ def _require_plots() -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from evalloc import paper
     from evalloc.experiments.backends import SerialBackend
     from evalloc.experiments.config import RunConfig, freeze_params
     from evalloc.experiments.runner import run_one
 
-    allocator_params = paper.settings(args.allocator, args.domain)
+    # The paper's settings as a grid records them, so that this run and the same run of
+    # a grid have one identity (one folder): NEAT's are applied by make_searcher.
+    allocator_params = paper.recorded_settings(args.allocator, args.domain)
     for component, key, value in map(parse_assignment, args.param):
         if component not in (None, args.allocator):
             raise UsageError(f"--param {component}.{key}: this run's allocator is {args.allocator}")
         allocator_params[key] = value
-    searcher_params = paper.settings(args.searcher, args.domain)
+    searcher_params = paper.recorded_settings(args.searcher, args.domain)
     for component, key, value in map(parse_assignment, args.searcher_param):
         if component not in (None, args.searcher):
             raise UsageError(
@@ -557,7 +582,6 @@ def _headline(summary: dict[str, Any]) -> dict[str, Any]:
 
 
 def _grid_from_args(args: argparse.Namespace) -> Any:
-    from evalloc import paper
     from evalloc.experiments.config import freeze_params
     from evalloc.experiments.grid import Component, Grid
 
@@ -703,11 +727,11 @@ def _print_claims(claims: Sequence[Any]) -> None:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from evalloc.experiments.grid import REDUCED, paper_protocol
+    from evalloc.experiments.grid import paper_protocol
     from evalloc.experiments.report import summary_table
 
     began = time.perf_counter()
-    preset: dict[str, int] = dict(PAPER_SIZES, runs=25) if args.full else dict(REDUCED)
+    preset = dict(paper.FULL if args.full else paper.REDUCED)
     sizes = {
         "runs": args.runs,
         "population": args.population,

@@ -40,6 +40,24 @@ SIZES: dict[str, int] = {
     "champion_episodes": CHAMPION_EPISODES,
 }
 
+# ------------------------------------------------- evalloc's reduced protocol (not the paper's)
+
+#: The embedded default of ``evalloc reproduce``, chosen by measurement on a 2-core
+#: machine: the paper's protocol with a fifth of the generations, a fifth of the
+#: episodes per generation (20 per candidate instead of 100) and 5 runs per method, 40
+#: runs of 40,000 episodes, about 150 core-seconds. Mountain car then shows all of the
+#: paper's on-line orderings with significance.
+REDUCED: dict[str, int] = {
+    "runs": 5,
+    "population": POPULATION,
+    "generations": GENERATIONS // 5,
+    "episodes_per_generation": EPISODES_PER_GENERATION // 5,
+    "champion_episodes": CHAMPION_EPISODES,
+}
+
+#: The paper's protocol under the same keys as :data:`REDUCED` (``evalloc reproduce --full``).
+FULL: dict[str, int] = {"runs": RUNS, **SIZES}
+
 # ---------------------------------------------------------- settings per domain (Sec. 5)
 
 #: ``{component: {domain: parameters}}``: the allocators' settings (Sec. 5: epsilon 0.25;
@@ -59,6 +77,29 @@ SETTINGS: dict[str, dict[str, dict[str, Any]]] = {
 def settings(component: str, domain: str) -> dict[str, Any]:
     """The paper's parameters for a searcher or allocator in a domain ({} if it gives none)."""
     return dict(SETTINGS.get(component, {}).get(domain, {}))
+
+
+#: Components whose paper settings the component applies itself, from the domain's
+#: name, so that a run configuration does not record them: NEAT
+#: (:func:`evalloc.searchers.make_searcher` starts from :data:`SETTINGS` ``["neat"]``).
+APPLIED_BY_THE_COMPONENT = ("neat",)
+
+
+def recorded_settings(component: str, domain: str) -> dict[str, Any]:
+    """The paper's parameters that a run configuration records for ``component`` in
+    ``domain``, before the user's overrides: the allocators' (:data:`SETTINGS`), and
+    nothing for NEAT, whose weight mutation power :func:`evalloc.searchers.make_searcher`
+    applies (see :data:`APPLIED_BY_THE_COMPONENT`).
+
+    ``evalloc run``, ``evalloc grid``, the grid presets and JSON grids all build their
+    configurations from this, so one experiment has one identity (and one folder).
+    NEAT's setting stays out of the identity because the paper's runs
+    (``docs/paper-report/runs.csv``) were recorded so: recording it now would give
+    those runs new identities for the same numbers.
+    """
+    if component in APPLIED_BY_THE_COMPONENT:
+        return {}
+    return settings(component, domain)
 
 
 #: NEAT's parameters that the paper gives for both domains (Appendix A).

@@ -18,10 +18,9 @@ from typing import Any
 
 import numpy as np
 
+from evalloc import paper
 from evalloc.experiments.config import RunConfig
-from evalloc.experiments.grid import PAPER_ALLOCATORS
 from evalloc.experiments.statistics import (
-    PAPER_WINDOW,
     cumulative_reward,
     downsample,
     moving_average,
@@ -111,9 +110,9 @@ def _order(config: RunConfig) -> tuple[Any, ...]:
         else len(SEARCHER_ORDER)
     )
     rank = (
-        PAPER_ALLOCATORS.index(config.allocator)
-        if config.allocator in PAPER_ALLOCATORS
-        else len(PAPER_ALLOCATORS)
+        paper.ALLOCATORS.index(config.allocator)
+        if config.allocator in paper.ALLOCATORS
+        else len(paper.ALLOCATORS)
     )
     return (searcher_rank, config.searcher, rank, config.allocator, str(config.allocator_params))
 
@@ -158,7 +157,7 @@ def _tell_apart(labels: list[str], params: list[dict[str, Any]], form: str) -> N
 
 def collect(
     runs: Sequence[StoredRun],
-    window: int = PAPER_WINDOW,
+    window: int = paper.MOVING_AVERAGE_WINDOW,
     points: int = 1000,
     curves: bool = True,
 ) -> dict[str, list[MethodRuns]]:

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from evalloc import paper
 from evalloc.core import checks
 
 HASH_LENGTH = 10  # hex digits of sha256 in a folder name: 40 bits, collisions negligible
@@ -84,7 +85,7 @@ def budget_sizes(
 ) -> tuple[int | None, int]:
     """``(generations, total_episodes)`` of a run, checked and completed.
 
-    Fixed budget: ``generations`` (100 when neither is given) and their total, which
+    Fixed budget: ``generations`` (the paper's 100 when neither is given) and their total, which
     must agree when both are given. Adaptive: ``(None, total_episodes)``; the total is
     required and the generations must not be given (the rule decides them).
 
@@ -113,7 +114,7 @@ def budget_sizes(
             )
         return None, total_episodes
     if total_episodes is None:
-        generations = 100 if generations is None else generations
+        generations = paper.GENERATIONS if generations is None else generations
         return generations, generations * e
     if generations is None:
         if total_episodes % e:
@@ -194,10 +195,10 @@ class RunConfig:
     searcher: str
     allocator: str
     seed: int
-    population: int = 100
-    generations: int | None = None  # None: 100 with a fixed budget, derived if adaptive
-    episodes_per_generation: int = 10_000
-    champion_episodes: int = 1000
+    population: int = paper.POPULATION
+    generations: int | None = None  # None: the paper's 100 if fixed, derived if adaptive
+    episodes_per_generation: int = paper.EPISODES_PER_GENERATION
+    champion_episodes: int = paper.CHAMPION_EPISODES
     searcher_params: Params = field(default=())
     allocator_params: Params = field(default=())
     prior: str | None = None

@@ -27,7 +27,8 @@ a rule ends each generation and ``"episodes_per_generation"`` is only its cap
 ``seeds`` is a count (seeds 0..n-1) or a list. Components are a name or an object with
 ``name``, optional ``params`` and optional ``domain_params`` (``{domain: {...}}``, which
 override ``params`` in that domain). Components given by name only get the paper's
-settings for the domain (:func:`paper_params`).
+settings for the domain (:func:`evalloc.paper.recorded_settings`, which ``evalloc run``
+reads too, so a run has the same identity whichever command made it).
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from evalloc import paper
 from evalloc.experiments.config import (
     Params,
     RunConfig,
@@ -44,16 +46,6 @@ from evalloc.experiments.config import (
     freeze_params,
     run_options,
 )
-
-PAPER_DOMAINS = ("mountain-car", "scheduling")
-PAPER_ALLOCATORS = ("uniform", "egreedy", "softmax", "ie")
-
-# The paper's settings (section 5 and Appendix A), per component and domain.
-PAPER_PARAMS: dict[str, dict[str, dict[str, Any]]] = {
-    "egreedy": {"mountain-car": {"epsilon": 0.25}, "scheduling": {"epsilon": 0.25}},
-    "softmax": {"mountain-car": {"tau": 50.0}, "scheduling": {"tau": 500.0}},
-    "ie": {"mountain-car": {"alpha": 20.0}, "scheduling": {"alpha": 20.0}},
-}
 
 GRID_KEYS = {
     "domains",
@@ -72,11 +64,6 @@ GRID_KEYS = {
 }
 
 
-def paper_params(component: str, domain: str) -> dict[str, Any]:
-    """The paper's parameters for a searcher or allocator in a domain ({} if none)."""
-    return dict(PAPER_PARAMS.get(component, {}).get(domain, {}))
-
-
 @dataclass(frozen=True)
 class Component:
     """A searcher or an allocator of a grid, with its parameters.
@@ -84,7 +71,8 @@ class Component:
     Args:
         name: the registry name.
         params: parameters for every domain. ``None`` (the default) means the paper's
-            settings (:func:`paper_params`); ``{}`` means the component's own defaults.
+            settings (:func:`evalloc.paper.recorded_settings`); ``{}`` means the
+            component's own defaults.
         domain_params: per-domain parameters, overriding ``params`` key by key.
     """
 
@@ -106,7 +94,10 @@ class Component:
 
     def params_for(self, domain: str) -> dict[str, Any]:
         """The parameters this component runs with in ``domain``."""
-        base = paper_params(self.name, domain) if self.params is None else dict(self.params)
+        if self.params is None:
+            base = paper.recorded_settings(self.name, domain)
+        else:
+            base = dict(self.params)
         base.update(dict(self.domain_params).get(domain, ()))
         return base
 
@@ -166,10 +157,10 @@ class Grid:
     searchers: tuple[Component, ...]
     allocators: tuple[Component, ...]
     seeds: tuple[int, ...]
-    population: int = 100
-    generations: int | None = None  # None: 100 with a fixed budget, derived if adaptive
-    episodes_per_generation: int = 10_000
-    champion_episodes: int = 1000
+    population: int = paper.POPULATION
+    generations: int | None = None  # None: the paper's 100 if fixed, derived if adaptive
+    episodes_per_generation: int = paper.EPISODES_PER_GENERATION
+    champion_episodes: int = paper.CHAMPION_EPISODES
     prior: str | None = None
     prior_params: Params = ()
     episode_workers: int = 1
@@ -304,18 +295,18 @@ def _names(value: Any, what: str) -> list[str]:
 
 
 def paper_protocol(
-    searchers: Sequence[str | Component] = ("neat",),
-    runs: int = 25,
-    generations: int = 100,
-    episodes_per_generation: int = 10_000,
-    population: int = 100,
-    champion_episodes: int = 1000,
+    searchers: Sequence[str | Component] = (paper.SEARCHER,),
+    runs: int = paper.RUNS,
+    generations: int = paper.GENERATIONS,
+    episodes_per_generation: int = paper.EPISODES_PER_GENERATION,
+    population: int = paper.POPULATION,
+    champion_episodes: int = paper.CHAMPION_EPISODES,
 ) -> Grid:
     """The paper's experiment (section 5): both domains, the four allocators.
 
-    Defaults are the paper's: population 100, 10,000 episodes per generation, 100
-    generations, 25 runs per method, champions scored over 1,000 further episodes;
-    epsilon 0.25, tau 50 (mountain car) and 500 (scheduling), alpha 20.
+    Defaults are the paper's (:mod:`evalloc.paper`): population 100, 10,000 episodes
+    per generation, 100 generations, 25 runs per method, champions scored over 1,000
+    further episodes; epsilon 0.25, tau 50 (mountain car) and 500 (scheduling), alpha 20.
 
     Args:
         searchers: the policy-search methods (the paper: NEAT only).
@@ -327,9 +318,9 @@ def paper_protocol(
         The grid.
     """
     return Grid(
-        domains=PAPER_DOMAINS,
+        domains=paper.DOMAINS,
         searchers=tuple(s if isinstance(s, Component) else Component(s) for s in searchers),
-        allocators=tuple(Component(a) for a in PAPER_ALLOCATORS),
+        allocators=tuple(Component(a) for a in paper.ALLOCATORS),
         seeds=seed_list(runs),
         population=population,
         generations=generations,
@@ -338,20 +329,7 @@ def paper_protocol(
     )
 
 
-# The embedded default of `evalloc reproduce`, chosen by measurement on the 2-core
-# machine: the paper's protocol with a fifth of the generations, a fifth of the episodes
-# per generation (20 per candidate instead of 100) and 5 runs per method, 40 runs of
-# 40,000 episodes, about 150 core-seconds. Mountain car then shows all of the paper's
-# on-line orderings with significance.
-REDUCED = {
-    "runs": 5,
-    "generations": 20,
-    "episodes_per_generation": 2000,
-    "population": 100,
-    "champion_episodes": 1000,
-}
-
-
-def reduced_protocol(searchers: Sequence[str | Component] = ("neat",)) -> Grid:
-    """The paper's experiment at a size that finishes in a few minutes on two cores."""
-    return paper_protocol(searchers=searchers, **REDUCED)
+def reduced_protocol(searchers: Sequence[str | Component] = (paper.SEARCHER,)) -> Grid:
+    """The paper's experiment at a size that finishes in a few minutes on two cores
+    (:data:`evalloc.paper.REDUCED`)."""
+    return paper_protocol(searchers=searchers, **paper.REDUCED)

@@ -21,10 +21,10 @@ import numpy as np
 import numpy.typing as npt
 from scipy import stats
 
-PAPER_WINDOW = 1000  # episodes in the paper's moving average (Figure 4)
+from evalloc import paper
 
 
-def moving_average(returns: np.ndarray, window: int = PAPER_WINDOW) -> np.ndarray:
+def moving_average(returns: np.ndarray, window: int = paper.MOVING_AVERAGE_WINDOW) -> np.ndarray:
     """Uniform moving average over the last ``window`` episodes, full windows only.
 
     Entry ``k`` is the mean of ``returns[k : k + window]``, i.e. the average over the
@@ -59,7 +59,7 @@ def moving_average(returns: np.ndarray, window: int = PAPER_WINDOW) -> np.ndarra
     return (csum[..., window:] - csum[..., :-window]) / window + centre
 
 
-def moving_average_episodes(n: int, window: int = PAPER_WINDOW) -> np.ndarray:
+def moving_average_episodes(n: int, window: int = paper.MOVING_AVERAGE_WINDOW) -> np.ndarray:
     """The episode count (1-based) at which each :func:`moving_average` point ends."""
     window = min(window, n)
     return np.arange(window, n + 1)

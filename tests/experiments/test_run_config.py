@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from evalloc.experiments.config import RunConfig
-from evalloc.experiments.grid import Component, Grid, paper_params, paper_protocol, reduced_protocol
+from evalloc.experiments.grid import Component, Grid, paper_protocol, reduced_protocol
+from evalloc.paper import recorded_settings
 
 
 def config(**changes):
@@ -99,7 +100,7 @@ def test_components_take_paper_defaults_explicit_params_and_domain_overrides():
     assert Component("softmax", params={}).params_for("scheduling") == {}
     c = Component("softmax", domain_params=(("scheduling", {"tau": 300}),))
     assert c.params_for("scheduling") == {"tau": 300}
-    assert c.params_for("mountain-car") == paper_params("softmax", "mountain-car")
+    assert c.params_for("mountain-car") == recorded_settings("softmax", "mountain-car")
 
 
 def test_grid_round_trips_through_json_and_validates():

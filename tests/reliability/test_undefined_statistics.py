@@ -8,10 +8,10 @@ from reliability_helpers import cli
 from evalloc.experiments.aggregate import collect
 from evalloc.experiments.config import RunConfig
 from evalloc.experiments.execute import RunResult
-from evalloc.experiments.grid import paper_params
 from evalloc.experiments.report import check_claims, ttest_table
 from evalloc.experiments.statistics import ttest
 from evalloc.experiments.storage import find_runs, write_run
+from evalloc.paper import recorded_settings
 
 ALLOCATORS = ("uniform", "egreedy", "softmax", "ie")
 
@@ -30,7 +30,7 @@ def write_runs(results, seeds, champion_episodes=20, spread=10.0, levels=None):
                 generations=1,
                 episodes_per_generation=50,
                 champion_episodes=champion_episodes,
-                allocator_params=paper_params(allocator, "mountain-car"),
+                allocator_params=recorded_settings(allocator, "mountain-car"),
             )
             rng = np.random.default_rng([seed, len(allocator)])
             returns = levels[allocator] + spread * rng.standard_normal(50)
