@@ -39,6 +39,7 @@ from evalloc.allocators.base import AFTER_WARM_UP, N_PENDING, SPENT, Prior, Stat
 from evalloc.allocators.prior_aware import (
     PriorAwareAllocator,
     PriorRecord,
+    shrunk_mean,
     standardized,
     usual_pick,
 )
@@ -225,7 +226,7 @@ def _kg_argmax(
             n[i] = -1.0  # not eligible
             continue
         x = standardized(mean[i], n_obs, center, inv_scale, plain)
-        m = (n0 * prior_mean[i] + n_obs * x) / (n0 + n_obs)
+        m = shrunk_mean(n0, prior_mean[i], n_obs, x)
         mu[i] = m
         n[i] = n0 + n_obs + pending[i]
         if m > first:
