@@ -14,6 +14,10 @@ Policies: a linear layer or an ``nn.Sequential`` of ``Linear`` layers with ``Tan
 (the compiled fast path of the built-in domains); any other module runs as a callable
 through the general path (:class:`evalloc.domains.generic.GymDomain`).
 
+:class:`AntitheticSearcher` is what this strategy and PGPE (:mod:`evalloc.searchers.pgpe`)
+share: the policy module, the paired perturbations (``ask``), the checks and centered
+ranks of ``tell``, the policies and the champion; each says only how it steps.
+
 torch is imported here only, so importing evalloc does not need it.
 """
 
@@ -21,6 +25,7 @@ from __future__ import annotations
 
 import copy
 import itertools
+from abc import abstractmethod
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
@@ -144,7 +149,140 @@ def parameter_policy(
     return TorchModulePolicy(module)
 
 
-class EvolutionStrategy(Searcher):
+class AntitheticSearcher(Searcher):
+    """What the evolution strategy and PGPE share: a torch policy whose flattened
+    parameters ``theta`` are searched by perturbations in exact-negative pairs.
+
+    ``ask`` draws ``K / 2`` directions ``sigma * eps`` (``sigma`` a scalar or one per
+    parameter) and returns ``theta + d`` and ``theta - d`` as candidates ``2k`` and
+    ``2k + 1``; ``tell`` checks the estimates, turns them into centered ranks
+    :attr:`utility` (ties, such as unevaluated candidates, share their average rank),
+    lets the subclass's :meth:`_step` set :attr:`gradient` (and whatever else it
+    adapts), and has the optimizer ascend it. Policies are compiled networks when the
+    module maps onto one (:func:`network_layout`), else torch callables.
+
+    Subclasses validate their own arguments, then call :meth:`_take_module` and, once
+    their optimizer exists, :meth:`_start`; they implement :meth:`_step`.
+    """
+
+    #: What the population's pairs are called in messages.
+    pairs: str = "antithetic pairs"
+    sigma: Any  # float, or (d,) float64: the scale of the directions
+    optimizer: torch.optim.Optimizer
+    population: int  # K, even
+    rng: np.random.Generator  # the only source of randomness
+
+    def _check_population(self, population: Any) -> int:
+        population = checks.integer(population, "population", low=2, why=self.pairs)
+        if population % 2:
+            raise ValueError(
+                f"population must be an even integer >= 2 ({self.pairs}), got {population}"
+            )
+        return population
+
+    def _take_module(
+        self,
+        n_inputs: int,
+        n_outputs: int,
+        rng: np.random.Generator,
+        hidden: tuple[int, ...],
+        hidden_activation: str,
+        module: torch.nn.Module | None,
+    ) -> list[torch.nn.Parameter]:
+        """Adopt ``module`` (or build the default policy, initialised from ``rng``),
+        check that it fits the domain, and return its parameters for the optimizer."""
+        self.n_inputs, self.n_outputs = int(n_inputs), int(n_outputs)
+        if module is None:
+            module = default_policy_module(n_inputs, hidden, n_outputs, hidden_activation)
+            _init_parameters(module, rng)
+        else:
+            checks.instance(module, "module", torch.nn.Module, "a torch.nn.Module")
+        self.module = module
+        self.layout = network_layout(module)
+        if self.layout is not None:
+            n_in, _, n_out, _ = self.layout
+            if (n_in, n_out) != (self.n_inputs, self.n_outputs):
+                raise ValueError(
+                    f"the policy module maps {n_in} inputs to {n_out} outputs, but the "
+                    f"domain has {self.n_inputs} inputs and {self.n_outputs} outputs"
+                )
+        else:
+            TorchModulePolicy(module).check_io(self.n_inputs, self.n_outputs, "this searcher")
+        return list(module.parameters())
+
+    def _start(self) -> None:
+        """The search state before the first generation (the optimizer exists)."""
+        self.theta = read_parameters(self.module)
+        self.n_params = self.theta.shape[0]
+        self.previous_theta = self.theta.copy()
+        self.perturbations: np.ndarray | None = None
+        self.utility = np.zeros(self.population)
+        self.gradient = np.zeros(self.n_params)
+        self._candidates: list[np.ndarray] | None = None
+
+    def ask(self) -> list[np.ndarray]:
+        """This generation's ``theta + d_k`` and ``theta - d_k`` (candidates 2k, 2k + 1)."""
+        if self._candidates is None:
+            directions = self.sigma * self.rng.standard_normal(
+                (self.population // 2, self.n_params)
+            )
+            noise = np.empty((self.population, self.n_params))
+            noise[0::2] = directions
+            noise[1::2] = -directions  # exact negatives
+            self.previous_theta = self.theta.copy()
+            self.perturbations = noise
+            self._candidates = list(self.theta + noise)
+        return self._candidates
+
+    def tell(self, estimates: Estimates) -> None:
+        """Centered ranks of the estimates, then the subclass's step and the optimizer's.
+
+        Raises:
+            RuntimeError: if :meth:`ask` has not been called since the last tell.
+            ValueError: if the estimates do not cover exactly the asked candidates.
+        """
+        if self._candidates is None or self.perturbations is None:
+            raise RuntimeError("tell() needs a generation from ask() first")
+        k = self.population
+        if np.shape(estimates.mean) != (k,) or np.shape(estimates.count) != (k,):
+            raise ValueError(
+                f"tell() needs estimates for the {k} asked candidates, got means of shape "
+                f"{np.shape(estimates.mean)} and counts of shape {np.shape(estimates.count)}"
+            )
+        fitness = ranked_fitness(estimates.mean, estimates.count)
+        # Centered ranks in [-0.5, 0.5] (Salimans et al. 2017, section 2.2; Toklu et al.
+        # 2020); ties, such as the unevaluated candidates, share their average rank.
+        from scipy.stats import rankdata  # here: scipy.stats takes about 0.6 s to import
+
+        self.utility = (rankdata(fitness) - 1.0) / (k - 1) - 0.5
+        self._step(self.perturbations)
+        ascend(self.module, self.optimizer, self.gradient)
+        self.theta = read_parameters(self.module)
+        self._candidates = None
+        self.perturbations = None
+
+    @abstractmethod
+    def _step(self, perturbations: np.ndarray) -> None:
+        """Set :attr:`gradient` (of the fitness, to ascend) from :attr:`utility` and the
+        asked generation's (K, d) ``perturbations``; adapt anything else."""
+
+    def policy(self, candidate: np.ndarray) -> Network | TorchModulePolicy:
+        """A compiled network when the module maps onto one, else a torch callable."""
+        return parameter_policy(self.module, self.layout, candidate)
+
+    def info(self) -> dict[str, float]:
+        """The norms of the centre and of the last gradient estimate."""
+        return {
+            "theta_norm": float(np.linalg.norm(self.theta)),
+            "gradient_norm": float(np.linalg.norm(self.gradient)),
+        }
+
+    def champion_policy(self) -> Any:
+        """The policy of the current centre ``theta`` (often better than any candidate)."""
+        return self.policy(self.theta)
+
+
+class EvolutionStrategy(AntitheticSearcher):
     """Antithetic-sampling ES with centered ranks and a torch optimizer step.
 
     Args:
@@ -192,97 +330,20 @@ class EvolutionStrategy(Searcher):
     ) -> None:
         hidden = check_layer_sizes(n_inputs, n_outputs, hidden)
         checks.generator(rng)
-        population = checks.integer(population, "population", low=2, why="antithetic pairs")
-        if population % 2:
-            raise ValueError(
-                f"population must be an even integer >= 2 (antithetic pairs), got {population}"
-            )
+        population = self._check_population(population)
         sigma = checks.real(sigma, "sigma", low=0.0, low_open=True, why="the perturbation scale")
         learning_rate = checks.real(learning_rate, "learning_rate", low=0.0, low_open=True)
-        self.n_inputs, self.n_outputs = int(n_inputs), int(n_outputs)
         self.population, self.sigma = int(population), float(sigma)
         self.rng = rng
-        if module is None:
-            module = default_policy_module(n_inputs, hidden, n_outputs, hidden_activation)
-            _init_parameters(module, rng)
-        elif not isinstance(module, torch.nn.Module):
-            raise ValueError(f"module must be a torch.nn.Module, got {type(module).__name__}")
-        self.module = module
-        self.layout = network_layout(module)
-        if self.layout is not None:
-            n_in, _, n_out, _ = self.layout
-            if (n_in, n_out) != (self.n_inputs, self.n_outputs):
-                raise ValueError(
-                    f"the policy module maps {n_in} inputs to {n_out} outputs, but the "
-                    f"domain has {self.n_inputs} inputs and {self.n_outputs} outputs"
-                )
-        else:
-            TorchModulePolicy(module).check_io(self.n_inputs, self.n_outputs, "this searcher")
-        params = list(module.parameters())
+        params = self._take_module(n_inputs, n_outputs, rng, hidden, hidden_activation, module)
         self.optimizer = (
             optimizer(iter(params))
             if optimizer is not None
             else torch.optim.Adam(params, lr=learning_rate)
         )
-        self.theta = read_parameters(self.module)
-        self.n_params = self.theta.shape[0]
-        self.previous_theta = self.theta.copy()
-        self.perturbations: np.ndarray | None = None
-        self.utility = np.zeros(self.population)
-        self.gradient = np.zeros(self.n_params)
-        self._candidates: list[np.ndarray] | None = None
+        self._start()
 
-    def ask(self) -> list[np.ndarray]:
-        """This generation's parameter vectors ``theta ± sigma * eps`` (pairs 2k, 2k + 1)."""
-        if self._candidates is None:
-            half = self.rng.standard_normal((self.population // 2, self.n_params))
-            noise = np.empty((self.population, self.n_params))
-            noise[0::2] = self.sigma * half
-            noise[1::2] = -noise[0::2]  # antithetic: exact negatives
-            self.previous_theta = self.theta.copy()
-            self.perturbations = noise
-            self._candidates = list(self.theta + noise)
-        return self._candidates
-
-    def tell(self, estimates: Estimates) -> None:
-        """Estimate the gradient from centered ranks and let the optimizer step.
-
-        Raises:
-            RuntimeError: if :meth:`ask` has not been called since the last tell.
-            ValueError: if the estimates do not cover exactly the asked candidates.
-        """
-        if self._candidates is None or self.perturbations is None:
-            raise RuntimeError("tell() needs a generation from ask() first")
+    def _step(self, perturbations: np.ndarray) -> None:
+        eps = perturbations / self.sigma
         k = self.population
-        if np.shape(estimates.mean) != (k,) or np.shape(estimates.count) != (k,):
-            raise ValueError(
-                f"tell() needs estimates for the {k} asked candidates, got means of shape "
-                f"{np.shape(estimates.mean)} and counts of shape {np.shape(estimates.count)}"
-            )
-        fitness = ranked_fitness(estimates.mean, estimates.count)
-        # Centered ranks in [-0.5, 0.5] (Salimans et al. 2017, section 2.2); ties, such as
-        # the unevaluated candidates, share their average rank.
-        from scipy.stats import rankdata  # here: scipy.stats takes about 0.6 s to import
-
-        self.utility = (rankdata(fitness) - 1.0) / (k - 1) - 0.5
-        eps = self.perturbations / self.sigma
         self.gradient = self.utility @ eps / (k * self.sigma)  # Salimans et al. 2017, Algorithm 1
-        ascend(self.module, self.optimizer, self.gradient)
-        self.theta = read_parameters(self.module)
-        self._candidates = None
-        self.perturbations = None
-
-    def policy(self, candidate: np.ndarray) -> Network | TorchModulePolicy:
-        """A compiled network when the module maps onto one, else a torch callable."""
-        return parameter_policy(self.module, self.layout, candidate)
-
-    def info(self) -> dict[str, float]:
-        """The norms of the centre and of the last gradient estimate."""
-        return {
-            "theta_norm": float(np.linalg.norm(self.theta)),
-            "gradient_norm": float(np.linalg.norm(self.gradient)),
-        }
-
-    def champion_policy(self) -> Any:
-        """The policy of the current centre ``theta`` (often better than any candidate)."""
-        return self.policy(self.theta)

@@ -27,32 +27,21 @@ gymnasium path. torch is imported here only.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Sequence
-from typing import Any
 
 import numpy as np
 import torch
 
 from evalloc import paper
 from evalloc.core import checks
-from evalloc.core.records import Estimates
-from evalloc.networks import Network, check_layer_sizes
-from evalloc.policies import TorchModulePolicy
-from evalloc.searchers.base import Searcher, ranked_fitness
+from evalloc.networks import check_layer_sizes
 from evalloc.searchers.clipup import ClipUp
-from evalloc.searchers.es import (
-    _init_parameters,
-    ascend,
-    default_policy_module,
-    network_layout,
-    parameter_policy,
-    read_parameters,
-)
+from evalloc.searchers.es import AntitheticSearcher
 
 OptimizerFactory = Callable[[Iterator[torch.nn.Parameter]], torch.optim.Optimizer]
 OPTIMIZERS = ("clipup", "adam")
 
 
-class PGPE(Searcher):
+class PGPE(AntitheticSearcher):
     """PGPE with symmetric sampling, adapted per-parameter sigma and centered ranks.
 
     Args:
@@ -89,6 +78,8 @@ class PGPE(Searcher):
         record = run_online(searcher, make_allocator("ie"), domain, 40, 2_500, seed=0)
     """
 
+    pairs = "symmetric pairs"
+
     def __init__(
         self,
         n_inputs: int,
@@ -107,11 +98,7 @@ class PGPE(Searcher):
     ) -> None:
         hidden = check_layer_sizes(n_inputs, n_outputs, hidden)
         self.rng = checks.generator(rng)
-        population = checks.integer(population, "population", low=2)
-        if population % 2:
-            raise ValueError(
-                f"population must be an even integer >= 2 (symmetric pairs), got {population}"
-            )
+        population = self._check_population(population)
         sigma = checks.real(sigma, "sigma", low=0.0, low_open=True)
         lr = checks.real(center_learning_rate, "center_learning_rate", low=0.0, low_open=True)
         self.sigma_learning_rate = checks.real(
@@ -123,74 +110,21 @@ class PGPE(Searcher):
         momentum = checks.real(momentum, "momentum", low=0.0, high=1.0, high_open=True)
         if not callable(optimizer):
             checks.one_of(optimizer, "optimizer", OPTIMIZERS)
-        self.n_inputs, self.n_outputs = int(n_inputs), int(n_outputs)
         self.population = population
-        if module is None:
-            module = default_policy_module(n_inputs, hidden, n_outputs, hidden_activation)
-            _init_parameters(module, self.rng)
-        else:
-            checks.instance(module, "module", torch.nn.Module, "a torch.nn.Module")
-        self.module = module
-        self.layout = network_layout(module)
-        if self.layout is not None:
-            n_in, _, n_out, _ = self.layout
-            if (n_in, n_out) != (self.n_inputs, self.n_outputs):
-                raise ValueError(
-                    f"the policy module maps {n_in} inputs to {n_out} outputs, but the "
-                    f"domain has {self.n_inputs} inputs and {self.n_outputs} outputs"
-                )
-        else:
-            TorchModulePolicy(module).check_io(self.n_inputs, self.n_outputs, "this searcher")
-        params = list(module.parameters())
+        params = self._take_module(n_inputs, n_outputs, self.rng, hidden, hidden_activation, module)
         if callable(optimizer):
             self.optimizer = optimizer(iter(params))
         elif optimizer == "adam":
             self.optimizer = torch.optim.Adam(params, lr=lr)
         else:
             self.optimizer = ClipUp(params, lr=lr, momentum=momentum)
-        self.theta = read_parameters(self.module)
-        self.n_params = self.theta.shape[0]
+        self._start()
         self.sigma = np.full(self.n_params, sigma)
-        self.previous_theta = self.theta.copy()
-        self.perturbations: np.ndarray | None = None
-        self.utility = np.zeros(self.population)
-        self.gradient = np.zeros(self.n_params)
         self.sigma_gradient = np.zeros(self.n_params)
-        self._candidates: list[np.ndarray] | None = None
 
-    def ask(self) -> list[np.ndarray]:
-        """This generation's ``mu + eps_k`` and ``mu - eps_k`` (candidates 2k, 2k + 1)."""
-        if self._candidates is None:
-            eps = self.sigma * self.rng.standard_normal((self.population // 2, self.n_params))
-            noise = np.empty((self.population, self.n_params))
-            noise[0::2] = eps
-            noise[1::2] = -eps  # symmetric sampling: exact negatives
-            self.previous_theta = self.theta.copy()
-            self.perturbations = noise
-            self._candidates = list(self.theta + noise)
-        return self._candidates
-
-    def tell(self, estimates: Estimates) -> None:
-        """Centered ranks -> the gradients of mu and sigma -> one step of each.
-
-        Raises:
-            RuntimeError: if :meth:`ask` has not been called since the last tell.
-            ValueError: if the estimates do not cover exactly the asked candidates.
-        """
-        if self._candidates is None or self.perturbations is None:
-            raise RuntimeError("tell() needs a generation from ask() first")
-        k = self.population
-        if np.shape(estimates.mean) != (k,) or np.shape(estimates.count) != (k,):
-            raise ValueError(
-                f"tell() needs estimates for the {k} asked candidates, got means of shape "
-                f"{np.shape(estimates.mean)} and counts of shape {np.shape(estimates.count)}"
-            )
-        fitness = ranked_fitness(estimates.mean, estimates.count)
-        # Centered ranks in [-0.5, 0.5]; ties (the unevaluated candidates) share a rank.
-        from scipy.stats import rankdata  # here: scipy.stats takes about 0.6 s to import
-
-        self.utility = (rankdata(fitness) - 1.0) / (k - 1) - 0.5
-        eps = self.perturbations[0::2]
+    def _step(self, perturbations: np.ndarray) -> None:
+        """The gradients of mu and sigma from the centered ranks; sigma's step, capped."""
+        eps = perturbations[0::2]
         u_plus, u_minus = self.utility[0::2], self.utility[1::2]
         # Symmetric sampling's gradients (Sehnke et al. 2010, section 2.3).
         self.gradient = (u_plus - u_minus) @ eps / (2 * eps.shape[0])
@@ -201,23 +135,7 @@ class PGPE(Searcher):
         step = self.sigma_learning_rate * self.sigma_gradient
         bound = self.max_sigma_change * sigma
         self.sigma = sigma + np.clip(step, -bound, bound)
-        ascend(self.module, self.optimizer, self.gradient)
-        self.theta = read_parameters(self.module)
-        self._candidates = None
-        self.perturbations = None
-
-    def policy(self, candidate: np.ndarray) -> Network | TorchModulePolicy:
-        """A compiled network when the module maps onto one, else a torch callable."""
-        return parameter_policy(self.module, self.layout, candidate)
 
     def info(self) -> dict[str, float]:
         """The centre's norm, the last centre gradient's norm, and the mean sigma."""
-        return {
-            "theta_norm": float(np.linalg.norm(self.theta)),
-            "gradient_norm": float(np.linalg.norm(self.gradient)),
-            "sigma_mean": float(self.sigma.mean()),
-        }
-
-    def champion_policy(self) -> Any:
-        """The policy of the current centre ``mu`` (often better than any candidate)."""
-        return self.policy(self.theta)
+        return {**super().info(), "sigma_mean": float(self.sigma.mean())}
