@@ -492,11 +492,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _out_folder(path: Path) -> Path:
-    from evalloc.experiments.storage import check_writable
-
+    """``--out`` when it is not a file; ``run_one`` and ``run_grid`` check that it can be
+    written (once, before any episode)."""
     if path.exists() and not path.is_dir():
         raise UsageError(f"{path} is a file; --out needs a folder")
-    check_writable(path)
     return path
 
 

@@ -214,19 +214,20 @@ def _finished_or_redo(
         ValueError: (without ``force``) for a finished run of another configuration.
         NotOwnedError: for a folder holding anything evalloc did not write.
     """
+    # One verification (it reads and checksums every file): a finished run of another
+    # configuration is told from an unfinished or damaged one by its config afterwards.
     try:
-        return verify_run(folder, expected=config), None
+        found = verify_run(folder)
     except CorruptRunError as err:
-        reason = str(err)
-    if not force:
-        try:
-            verify_run(folder)
-        except CorruptRunError:
-            pass  # unfinished or damaged: redo it
-        else:
+        reason = str(err)  # unfinished or damaged: redo it
+    else:
+        if found.config == config:
+            return found, None
+        if not force:
             raise ValueError(
                 f"{folder} holds a finished run of another configuration; use --force to replace it"
             )
+        reason = f"{folder}: holds {found.config}, expected {config}"
     check_run_folder(folder)  # refuses, naming the file, what is not evalloc's
     if not folder.exists() or not any(folder.iterdir()):
         return None, None
