@@ -27,6 +27,7 @@ that raises is never retried: it would raise again.
 
 from __future__ import annotations
 
+import json
 import logging
 import multiprocessing
 import os
@@ -161,6 +162,22 @@ class SerialBackend(Backend):
 
 _progress_queue: Any = None  # set in each worker by _init_worker
 
+#: An environment variable naming a file. When it is set, every worker process appends
+#: one JSON line there per event, as it happens: ``{"event": "started" | "generation",
+#: "run": folder name, "pid": the worker's pid, "done": generations done}``. A monitor
+#: or a test waits on these (a run started, a worker busy with a run) instead of on the
+#: clock. Unset (the default), nothing is written.
+EVENTS_ENV = "EVALLOC_WORKER_EVENTS"
+
+
+def _announce(event: str, key: str, pid: int, done: int) -> None:
+    """Append one event line to the :data:`EVENTS_ENV` file, if one is named."""
+    path = os.environ.get(EVENTS_ENV)
+    if path:
+        line = json.dumps({"event": event, "run": key, "pid": pid, "done": done})
+        with open(path, "a", encoding="utf-8") as f:  # one short append: one write
+            f.write(line + "\n")
+
 
 def _init_worker(progress_queue: Any, driver_pid: int) -> None:
     """Worker start-up: keep the progress queue, leave Ctrl-C to the driver, die with it."""
@@ -194,9 +211,11 @@ def _worker_run(config: RunConfig) -> tuple[int, RunResult]:
     def on_generation(done: int, total: int) -> None:
         if q is not None:
             q.put(("generation", key, done, total))
+        _announce("generation", key, pid, done)
 
     if q is not None:
         q.put(("started", key, config.max_generations, pid))
+    _announce("started", key, pid, 0)
     return pid, execute_run(config, on_generation)
 
 

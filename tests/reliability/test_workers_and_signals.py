@@ -1,11 +1,14 @@
 """A lost worker does not stop a grid, and SIGTERM stops one as cleanly as Ctrl-C.
 
 The grid runs as ``evalloc grid`` in a child process; the tests kill its worker
-processes (SIGKILL, found in /proc) or signal it, then check its exit status and
-messages, that no process is left behind, and that the results (after resuming, where
-stopped) are byte for byte those of an uninterrupted serial grid.
+processes (SIGKILL) or signal it, then check its exit status and messages, that no
+process is left behind, and that the results (after resuming, where stopped) are byte
+for byte those of an uninterrupted serial grid. They wait on what the code makes
+observable, never on the clock: a run folder written, and the events the workers
+announce (``EVALLOC_WORKER_EVENTS``: a run started, a generation done, by which pid).
 """
 
+import json
 import os
 import signal
 import subprocess
@@ -16,7 +19,7 @@ from pathlib import Path
 import pytest
 from reliability_helpers import snapshot, without_timing
 
-from evalloc.experiments.backends import SerialBackend
+from evalloc.experiments.backends import EVENTS_ENV, SerialBackend
 from evalloc.experiments.grid import Component, Grid
 from evalloc.experiments.runner import run_grid
 
@@ -44,8 +47,8 @@ def flags(allocators=("uniform", "ie"), seeds=3):
 
 
 FLAGS = flags()
-# Runs long enough (about 2 s each with the compiled loop) that a worker killed after a
-# fixed wait is still busy with the run the test names; argparse takes the last value.
+# Runs long enough (about 2 s each with the compiled loop) that a worker killed after
+# its run's first generation is still busy with it; argparse takes the last value.
 LONG_RUNS = ["--generations", "100"]
 
 
@@ -71,7 +74,17 @@ def start_grid(out: Path, backend: str, workers: int = 2, *more: str) -> subproc
         text=True,
         start_new_session=True,  # its own process group, to signal it as a whole
         preexec_fn=default_sigint,
+        env=with_events(out),
     )
+
+
+def with_events(out: Path) -> dict[str, str]:
+    """The environment of a grid whose workers announce their events beside ``out``."""
+    return {**os.environ, EVENTS_ENV: str(events_file(out))}
+
+
+def events_file(out: Path) -> Path:
+    return out.parent / f"{out.name}-events.jsonl"
 
 
 def default_sigint() -> None:
@@ -95,28 +108,23 @@ def processes():
     return out
 
 
-def pool_workers(driver: int) -> list[int]:
-    return [pid for pid, ppid, cmd in processes() if ppid == driver and "spawn_main" in cmd]
+def worker_events(path: Path) -> list[dict]:
+    """The events the grid's workers announced so far (a line being written is left out)."""
+    if not path.exists():
+        return []
+    lines = path.read_text().split("\n")[:-1]  # the last piece is unfinished or empty
+    return [json.loads(line) for line in lines]
 
 
-def cpu_ticks(pid: int) -> int:
-    """User plus system CPU clock ticks of a process so far (0 once it is gone)."""
-    try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except OSError:
-        return 0
-    return int(fields[11]) + int(fields[12])
-
-
-def busy_pool_workers(driver: int) -> list[int]:
-    """The pool workers that used CPU over a fifth of a second: in a run, not idle
-    between two (a worker killed there holds no run the grid could name). The bar is
-    low, a fifth of that time, so that a busy worker passes it on a crowded machine;
-    an idle one uses nothing."""
-    before = {pid: cpu_ticks(pid) for pid in pool_workers(driver)}
-    time.sleep(0.2)
-    tick = os.sysconf("SC_CLK_TCK")
-    return [pid for pid, ticks in before.items() if cpu_ticks(pid) - ticks >= 0.04 * tick]
+def busy_worker(events: Path, out: Path, run: str = "", skip: frozenset = frozenset()):
+    """The pid of a worker in the middle of a run (one whose name contains ``run``): it
+    announced a generation of it, and the run's folder is not written yet. None if no
+    worker is so far."""
+    for e in reversed(worker_events(events)):
+        if e["event"] == "generation" and run in e["run"] and e["pid"] not in skip:
+            if not (out / e["run"] / "summary.json").exists():
+                return e["pid"]
+    return None
 
 
 def finished_runs(out: Path) -> int:
@@ -153,7 +161,7 @@ def test_a_killed_process_worker_is_replaced_and_its_run_redone(tmp_path, refere
     out = tmp_path / "g"
     driver = start_grid(out, "processes", 2)
     wait_for(lambda: finished_runs(out) >= 1, driver=driver)
-    victim = wait_for(lambda: busy_pool_workers(driver.pid), driver=driver)[0]
+    victim = wait_for(lambda: busy_worker(events_file(out), out), driver=driver)
     os.kill(victim, signal.SIGKILL)
     _, err = driver.communicate(timeout=300)
     assert driver.returncode == 0, err
@@ -168,11 +176,12 @@ def test_the_lost_run_is_the_one_its_worker_was_running(tmp_path):
     command = [sys.executable, "-m", "evalloc.cli", "grid", *flags(("uniform",), 4)]
     command += ["--out", str(out), "--backend", "processes", "--workers", "1"]
     command += LONG_RUNS
-    driver = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    wait_for(lambda: finished_runs(out) >= 1, driver=driver)
-    time.sleep(0.4)  # the worker has moved on to the grid's second run, seed 1
-    assert finished_runs(out) == 1
-    os.kill(pool_workers(driver.pid)[0], signal.SIGKILL)
+    driver = subprocess.Popen(
+        command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=with_events(out)
+    )
+    # The worker has moved on to the grid's second run, seed 1, and is busy with it.
+    victim = wait_for(lambda: busy_worker(events_file(out), out, "_s1_"), driver=driver)
+    os.kill(victim, signal.SIGKILL)
     _, err = driver.communicate(timeout=300)
     assert driver.returncode == 0, err
     assert "the worker process running mountain-car neat+uniform seed 1 died" in err, err
@@ -182,16 +191,20 @@ def test_a_run_that_keeps_losing_its_worker_fails_the_grid(tmp_path):
     out = tmp_path / "g"
     command = [sys.executable, "-m", "evalloc.cli", "grid", *flags(("uniform",), 1)]
     command += ["--out", str(out), "--backend", "processes", "--workers", "1", *LONG_RUNS]
-    driver = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    # A worker killed before its run has started is not the run's loss (the grid
-    # gives up on three of those in a row instead), so kill until the grid gives up.
+    driver = subprocess.Popen(
+        command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=with_events(out)
+    )
+    # Each worker is killed in the middle of the run (after a generation of it), so every
+    # death is the run's loss, until the grid gives up.
     killed: set[int] = set()
     while driver.poll() is None and len(killed) < 8:
-        fresh = [p for p in pool_workers(driver.pid) if p not in killed]
-        if fresh:
-            time.sleep(1.5)  # started, and busy with the run
-            os.kill(fresh[0], signal.SIGKILL)
-            killed.add(fresh[0])
+        victim = busy_worker(events_file(out), out, skip=frozenset(killed))
+        if victim is not None:
+            try:
+                os.kill(victim, signal.SIGKILL)
+            except ProcessLookupError:  # its pool was already stopped
+                pass
+            killed.add(victim)
         time.sleep(0.05)
     _, err = driver.communicate(timeout=300)
     assert driver.returncode == 1, err
