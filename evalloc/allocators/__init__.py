@@ -2,8 +2,9 @@
 
 The contract is in :mod:`evalloc.allocators.base`; each allocator of Whiteson and
 Stone (GECCO 2006) has its own module, and so has each allocator beyond the paper
-(MOSS and Ada-UCB, the online knowledge gradient, Thompson sampling, and the Kalman
-knowledge gradient over correlated candidates). :data:`ALLOCATORS` maps short names to
+(MOSS and Ada-UCB, the online knowledge gradient, Thompson sampling, the Kalman
+knowledge gradient over correlated candidates, and interval estimation with moderated
+deviations). :data:`ALLOCATORS` maps short names to
 classes so that a command line or a config file can name them::
 
     alloc = make_allocator("ie", alpha=20)
@@ -26,6 +27,7 @@ from evalloc.allocators.epsilon_greedy import EpsilonGreedy
 from evalloc.allocators.interval_estimation import IntervalEstimation
 from evalloc.allocators.kalman import KalmanKnowledgeGradient
 from evalloc.allocators.knowledge_gradient import KnowledgeGradient
+from evalloc.allocators.moderated import ModeratedIntervalEstimation
 from evalloc.allocators.moss import MOSS, AdaUCB
 from evalloc.allocators.softmax import Softmax
 from evalloc.allocators.thompson import ThompsonSampling
@@ -43,6 +45,7 @@ ALLOCATORS: dict[str, type[EvaluationAllocator]] = {
         KnowledgeGradient,
         ThompsonSampling,
         KalmanKnowledgeGradient,
+        ModeratedIntervalEstimation,
     )
 }
 
@@ -107,6 +110,7 @@ __all__ = [
     "IntervalEstimation",
     "KalmanKnowledgeGradient",
     "KnowledgeGradient",
+    "ModeratedIntervalEstimation",
     "Prior",
     "RunningStats",
     "Softmax",
