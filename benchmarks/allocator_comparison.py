@@ -41,6 +41,7 @@ from evalloc.allocators.epsilon_greedy import EpsilonGreedy
 from evalloc.allocators.interval_estimation import IntervalEstimation
 from evalloc.allocators.kalman import KalmanKnowledgeGradient
 from evalloc.allocators.knowledge_gradient import KnowledgeGradient
+from evalloc.allocators.moderated import ModeratedIntervalEstimation
 from evalloc.allocators.moss import MOSS, AdaUCB
 from evalloc.allocators.softmax import Softmax
 from evalloc.allocators.thompson import ThompsonSampling
@@ -73,6 +74,7 @@ def new_allocators(kalman: bool = True) -> dict[str, Factory]:
         "ada-ucb": AdaUCB,
         "kg": KnowledgeGradient,
         "thompson": ThompsonSampling,
+        "moderated-ie": ModeratedIntervalEstimation,
     }
     if kalman:
         out["kalman"] = KalmanKnowledgeGradient

@@ -5,8 +5,8 @@ reward scale and start every generation from nothing. This script shows, in abou
 minute:
 
 1. the new allocators (Ada-UCB, MOSS, the online knowledge gradient, truncated Thompson
-   sampling) against interval estimation on simulated generations of the paper's size,
-   with one setting for every family;
+   sampling, interval estimation with moderated deviations) against interval estimation
+   on simulated generations of the paper's size, with one setting for every family;
 2. the cost of k = 8 parallel workers (picks pending while others run);
 3. NEAT in mountain car with Thompson sampling and a prior inherited from the parents,
    through the ordinary on-line loop.
@@ -22,6 +22,7 @@ import numpy as np
 
 from evalloc.allocators.interval_estimation import IntervalEstimation
 from evalloc.allocators.knowledge_gradient import KnowledgeGradient
+from evalloc.allocators.moderated import ModeratedIntervalEstimation
 from evalloc.allocators.moss import MOSS, AdaUCB
 from evalloc.allocators.thompson import ThompsonSampling
 from evalloc.bandits import FAMILIES, simulate
@@ -36,6 +37,7 @@ ALLOCATORS = {
     "moss": MOSS,
     "kg": KnowledgeGradient,
     "thompson": ThompsonSampling,
+    "moderated-ie": ModeratedIntervalEstimation,
 }
 
 
@@ -75,6 +77,7 @@ def neat_with_a_prior() -> None:
     for name, alloc, prior in (
         ("ie (alpha 20)", IntervalEstimation(), None),
         ("thompson + lineage prior", ThompsonSampling(), LineagePrior()),
+        ("moderated-ie", ModeratedIntervalEstimation(), None),
     ):
         neat = make_searcher("neat", domain, population=50, rng=np.random.default_rng(0))
         record = run_online(

@@ -52,10 +52,8 @@ import math
 
 import numba
 import numpy as np
-from scipy import optimize, special
-from scipy.stats import norm
 
-from evalloc.allocators.base import Prior, WarmUpAllocator
+from evalloc.allocators.base import WarmUpAllocator
 from evalloc.core import checks
 
 #: Fewest candidates with a spread (two episodes, a nonzero sample variance) for a fit
@@ -103,10 +101,11 @@ class ModeratedIntervalEstimation(WarmUpAllocator):
             why="it sets a (100 - alpha)% confidence interval",
         )
         self.alpha = a
-        self.z = float(norm.ppf(0.5 + (100.0 - a) / 200.0))  # z((100 - alpha) / 200)
+        # scipy.special.ndtri is what scipy.stats.norm.ppf calls (interval estimation's
+        # z to the last bit); imported here so that `import evalloc.allocators` is cheap.
+        from scipy.special import ndtri
 
-    def _on_start(self, prior: Prior | None) -> None:
-        super()._on_start(prior)
+        self.z = float(ndtri(0.5 + (100.0 - a) / 200.0))  # z((100 - alpha) / 200)
 
     def _choose_after_warm_up(self, rng: np.random.Generator) -> int:
         s = self._stats
@@ -166,6 +165,8 @@ def fit_variance_prior(count: np.ndarray, m2: np.ndarray) -> tuple[float, float]
         ``(d0, s0)``, d0 possibly ``inf``; ``(nan, nan)`` when fewer than
         :data:`MIN_FIT` candidates have two episodes and a nonzero sample variance.
     """
+    from scipy import optimize, special  # the reference only: not on import
+
     fit = (count >= 2) & (m2 > 0.0)
     if fit.sum() < MIN_FIT:
         return math.nan, math.nan
@@ -183,7 +184,7 @@ def fit_variance_prior(count: np.ndarray, m2: np.ndarray) -> tuple[float, float]
 # --------------------------------------------------------------------- kernels
 # numba cannot call scipy.special, so the polygamma functions are written out: the
 # recurrences psi(x) = psi(x + 1) - 1/x (and their derivatives) up to x >= 6, then the
-# asymptotic series (Abramowitz and Stegun 6.3.18, 6.4.12), good to 1e-12 there.
+# asymptotic series (Abramowitz and Stegun 6.3.18, 6.4.12), good to 1e-8 relative (the fit is an estimate; this is far below its error).
 
 
 @numba.njit(cache=True)
