@@ -184,7 +184,8 @@ def fit_variance_prior(count: np.ndarray, m2: np.ndarray) -> tuple[float, float]
 # --------------------------------------------------------------------- kernels
 # numba cannot call scipy.special, so the polygamma functions are written out: the
 # recurrences psi(x) = psi(x + 1) - 1/x (and their derivatives) up to x >= 6, then the
-# asymptotic series (Abramowitz and Stegun 6.3.18, 6.4.12), good to 1e-8 relative (the fit is an estimate; this is far below its error).
+# asymptotic series (Abramowitz and Stegun 6.3.18, 6.4.12), good to 1e-8 relative: far
+# below the error of the fit itself.
 
 
 @numba.njit(cache=True)
