@@ -19,6 +19,11 @@ TINY: dict[str, str] = {  # script: the arguments of a tiny run
     "domain_throughput.py": "--seconds 0.02 --repeats 1",
     "import_time.py": "--repeats 1",
     "neat_generation.py": "--fraction 0.01",
+    "noise_structure.py": "bandits --seeds 2",
+    "peers.py": "bandits --seeds 2 --tune-seeds 1 --arms 4 --budget 30",
+    "peers_search.py": "cma --episodes 800 --seeds 1 --design-seeds 1 --workers 1 "
+    "--domains mountain-car",
+    "protocol_pairs.py": "--method ie",
     "protocol_records.py": "--generations 1 --domains scheduling --methods ie",
     "protocol_speed.py": "--generations 2 --episodes 150 --champion 10 --population 10 "
     "--allocators ie-own thompson kalman",
