@@ -84,6 +84,19 @@ positive = _count(1)
 non_negative = _count(0)
 
 
+def folder_path(text: str) -> Path:
+    """A path given on the command line; an empty one is refused (it would silently
+    mean the current folder)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(
+            "an empty path; give a folder (use . for the current folder)"
+        )
+    return Path(text)
+
+
+folder_path.__name__ = "path"
+
+
 def parse_value(text: str) -> Any:
     """A parameter value: int, float, bool, none, a comma-separated list, or the text."""
     if "," in text:
@@ -303,7 +316,9 @@ def build_parser() -> argparse.ArgumentParser:
         "them in this process; threads, processes or ray start real workers. The "
         "numbers are the same",
     )
-    run.add_argument("--out", required=True, type=Path, metavar="DIR", help="the run's folder")
+    run.add_argument(
+        "--out", required=True, type=folder_path, metavar="DIR", help="the run's folder"
+    )
     run.add_argument(
         "--force",
         action="store_true",
@@ -323,7 +338,10 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     grid.add_argument(
-        "--spec", type=Path, default=None, help="a JSON grid file (instead of the flags below)"
+        "--spec",
+        type=folder_path,
+        default=None,
+        help="a JSON grid file (instead of the flags below)",
     )
     grid.add_argument("--domain", nargs="+", default=None, help="domains (default: both)")
     grid.add_argument("--searcher", nargs="+", default=None, help="searchers (default: neat)")
@@ -359,7 +377,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_sizes(grid, {})
     _add_options(grid, per_component=True)
-    grid.add_argument("--out", required=True, type=Path, metavar="DIR", help="the results folder")
+    grid.add_argument(
+        "--out", required=True, type=folder_path, metavar="DIR", help="the results folder"
+    )
     grid.add_argument(
         "--report", action="store_true", help="write the report (DIR/report) when done"
     )
@@ -373,9 +393,9 @@ def build_parser() -> argparse.ArgumentParser:
         "numbers, run pairwise Student's t-tests, and state which of the paper's claims "
         "held, into a Markdown report.",
     )
-    report.add_argument("results", type=Path, help="a results folder")
+    report.add_argument("results", type=folder_path, help="a results folder")
     report.add_argument(
-        "--out", type=Path, default=None, help="the report folder (default RESULTS/report)"
+        "--out", type=folder_path, default=None, help="the report folder (default RESULTS/report)"
     )
 
     reproduce = commands.add_parser(
@@ -394,7 +414,7 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.add_argument("--full", action="store_true", help="the paper's full protocol")
     reproduce.add_argument(
         "--out",
-        type=Path,
+        type=folder_path,
         default=None,
         help="the results folder (default results/reproduce, or results/paper with --full)",
     )
@@ -440,10 +460,22 @@ def build_parser() -> argparse.ArgumentParser:
 def _out_folder(path: Path) -> Path:
     from evalloc.experiments.storage import check_writable
 
+    if path.is_symlink():
+        raise UsageError(
+            f"{path} is a symbolic link; evalloc never writes through a link: give the "
+            "folder it points to, or another path"
+        )
     if path.exists() and not path.is_dir():
         raise UsageError(f"{path} is a file; --out needs a folder")
     check_writable(path)
     return path
+
+
+def _check_report_target(results: Path) -> None:
+    """The report folder a grid will write when done, checked before its first run."""
+    from evalloc.experiments.storage import check_report_folder, default_report_folder
+
+    check_report_folder(default_report_folder(results))
 
 
 def _progress(args: argparse.Namespace) -> Any:
@@ -506,6 +538,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         prior_params=freeze_params(options["prior_params"], "prior"),
         episode_workers=options["episode_workers"],
     )
+    if args.episode_pool != "inline":
+        from evalloc.runtime.workers import check_workers
+
+        check_workers(args.episode_workers, args.episode_pool)
     out = _out_folder(args.out)
     outcome = run_one(
         config,
@@ -528,7 +564,7 @@ def _headline(summary: dict[str, Any]) -> dict[str, Any]:
 def _grid_from_args(args: argparse.Namespace) -> Any:
     from evalloc import paper
     from evalloc.experiments.config import freeze_params
-    from evalloc.experiments.grid import Component, Grid
+    from evalloc.experiments.grid import Component, Grid, seed_list
 
     sizes = {
         "population": args.population,
@@ -551,8 +587,13 @@ def _grid_from_args(args: argparse.Namespace) -> Any:
             data = json.loads(Path(args.spec).read_text())
         except OSError as err:
             raise UsageError(f"cannot read --spec {args.spec}: {err.strerror}") from None
-        except json.JSONDecodeError as err:
+        except (json.JSONDecodeError, UnicodeDecodeError) as err:
             raise UsageError(f"--spec {args.spec} is not valid JSON: {err}") from None
+        except RecursionError:
+            raise UsageError(
+                f"--spec {args.spec} is nested too deeply to read (a grid spec is an "
+                "object of lists and objects a few levels deep)"
+            ) from None
         if isinstance(data, dict):
             set_options = {k: v for k, v in _options(args).items() if v not in (None, {}, 1)}
             data = {**data, **given, **set_options}
@@ -586,7 +627,7 @@ def _grid_from_args(args: argparse.Namespace) -> Any:
         domains=domains,
         searchers=components(searchers, args.searcher_param, "--searcher-param"),
         allocators=components(allocators, args.param, "--param"),
-        seeds=tuple(range(args.seeds or paper.RUNS)),
+        seeds=seed_list(args.seeds or paper.RUNS),
         **{k: given.get(k, v) for k, v in PAPER_SIZES.items()},
         **_options(args),
     )
@@ -629,6 +670,8 @@ def cmd_grid(args: argparse.Namespace) -> int:
     grid = _grid_from_args(args)
     if args.report:
         _require_plots()
+        _out_folder(args.out)
+        _check_report_target(args.out)  # before the first run, not after the last
     outcome = _run_grid(grid, args.out, args)
     _print_table(outcome.runs)
     if args.report:
@@ -643,6 +686,10 @@ def _report(results: Path, out: Path | None) -> Any:
     report = write_report(results, out)
     for folder, reason in report.rejected:
         print(f"evalloc: left out {folder}: {reason}", file=sys.stderr)
+    for copy, kept in report.copies:
+        print(
+            f"evalloc: left out {copy}: a copy of the run in {kept} (counted once)", file=sys.stderr
+        )
     print(f"report: {report.path}  ({time.perf_counter() - began:.1f} s)")
     for figure in report.figures:
         print(f"figure: {figure}")
@@ -686,6 +733,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     grid = paper_protocol(searchers=args.searcher, **preset)
     out = args.out or Path("results/paper" if args.full else "results/reproduce")
     _require_plots()
+    _out_folder(out)
+    _check_report_target(out)  # before the first run, not after the last
     _run_grid(grid, out, args)
     report = _report(out, None)
     print(summary_table(report.methods), end="")
@@ -827,11 +876,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{prefix} {err}", file=sys.stderr)
         return EXIT_USAGE
     except MemoryError:
-        print(
-            f"{prefix} out of memory; lower --population, --episodes-per-generation, "
-            "--champion-episodes or --workers",
-            file=sys.stderr,
-        )
+        print(f"{prefix} out of memory; {_memory_hint(args)}", file=sys.stderr)
         return EXIT_USAGE
     except OSError as err:  # the file system or the network: no space, read-only, busy
         print(f"{prefix} {_os_error_text(err)}", file=sys.stderr)
@@ -845,6 +890,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _stopped(interrupt)
     finally:
         _STOPPED_BY.clear()
+
+
+def _memory_hint(args: argparse.Namespace) -> str:
+    """Which flags to lower after a MemoryError: the grid's number of runs when that is
+    what was large, else the sizes of each run."""
+    sizes = "--population, --episodes-per-generation, --champion-episodes"
+    if args.command == "run":
+        return f"lower {sizes}"
+    runs = getattr(args, "seeds", None) or getattr(args, "runs", None)
+    count = "--runs" if args.command == "reproduce" else "--seeds"
+    if runs is not None and runs > 10_000:
+        return f"{count} {runs:,} asks for {runs:,} runs per method; lower {count}"
+    return f"lower {sizes}, {count} or --workers"
 
 
 def _stopped(err: KeyboardInterrupt) -> int:

@@ -114,9 +114,15 @@ def _labels(keys: Sequence[tuple[Any, ...]]) -> list[str]:
     several_searchers = len({k[0] for k in keys}) > 1
     labels = [f"{k[0]}+{k[2]}" if several_searchers else str(k[2]) for k in keys]
     _tell_apart(labels, [dict(k[3]) for k in keys], "({})")
+    # Methods of different sizes side by side: every label says its size (so that none
+    # reads as the paper's method, nor stands beside the paper's numbers).
+    mixed = len({k[4:8] for k in keys}) > 1
+    champions_differ = len({k[7] for k in keys}) > 1
     for i, k in enumerate(keys):
-        if labels[i] in _clashing(labels):
-            labels[i] += f" [{k[5]}x{k[6]}, pop {k[4]}]"
+        if mixed or labels[i] in _clashing(labels):
+            labels[i] += f" [{k[5]}x{k[6]}, pop {k[4]}" + (
+                f", champion {k[7]}]" if champions_differ else "]"
+            )
     _tell_apart(labels, [dict(k[1]) for k in keys], " {{{}}}")
     return labels
 

@@ -18,6 +18,7 @@ import hashlib
 import json
 import math
 import re
+import reprlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -36,7 +37,8 @@ def _scalar(value: Any, name: str, what: str) -> Any:
         value = value.item()
     if value is not None and not isinstance(value, (bool, int, float, str)):
         raise ValueError(
-            f"{what} parameter {name}={value!r} must be a number, a string, a bool, None or "
+            f"{what} parameter {name}={reprlib.repr(value)} must be a number, a string, a "
+            "bool, None or "
             "a list of those (runs are described by JSON values)"
         )
     if isinstance(value, float) and not math.isfinite(value):

@@ -27,6 +27,8 @@ settings for the domain (:func:`paper_params`).
 
 from __future__ import annotations
 
+import math
+import reprlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -58,6 +60,12 @@ GRID_KEYS = {
 }
 
 
+#: The most runs a grid may hold (and so the most seeds per method): a million runs
+#: is years of CPU at the paper's sizes, and the list of their configurations alone
+#: would take gigabytes. Checked before anything is built.
+MAX_RUNS = 1_000_000
+
+
 def paper_params(component: str, domain: str) -> dict[str, Any]:
     """The paper's parameters for a searcher or allocator in a domain ({} if none)."""
     return dict(PAPER_PARAMS.get(component, {}).get(domain, {}))
@@ -80,7 +88,7 @@ class Component:
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
-            raise ValueError(f"a component needs a non-empty name, got {self.name!r}")
+            raise ValueError(f"a component needs a non-empty name, got {reprlib.repr(self.name)}")
         if self.params is not None:
             object.__setattr__(self, "params", freeze_params(self.params, self.name))
         pairs = dict(self.domain_params)
@@ -106,7 +114,9 @@ class Component:
         if isinstance(spec, str):
             return cls(spec)
         if not isinstance(spec, Mapping) or "name" not in spec:
-            raise ValueError(f"a component is a name or an object with a 'name', got {spec!r}")
+            raise ValueError(
+                f"a component is a name or an object with a 'name', got {reprlib.repr(spec)}"
+            )
         unknown = set(spec) - {"name", "params", "domain_params"}
         if unknown:
             raise ValueError(
@@ -114,7 +124,9 @@ class Component:
             )
         domain_params = spec.get("domain_params") or {}
         if not isinstance(domain_params, Mapping):
-            raise ValueError(f"domain_params must map domains to parameters, got {domain_params!r}")
+            raise ValueError(
+                f"domain_params must map domains to parameters, got {reprlib.repr(domain_params)}"
+            )
         params = spec.get("params")
         return cls(
             name=spec["name"],
@@ -169,6 +181,19 @@ class Grid:
             object.__setattr__(self, name, values)
         if len(set(self.seeds)) != len(self.seeds):
             raise ValueError(f"seeds must be distinct, got {list(self.seeds)}")
+        for component in (*self.searchers, *self.allocators):
+            unknown = sorted(set(dict(component.domain_params)) - set(self.domains))
+            if unknown:
+                raise ValueError(
+                    f"{component.name}'s domain_params name {', '.join(map(repr, unknown))}, "
+                    f"which this grid does not run; allowed: {', '.join(self.domains)}"
+                )
+        runs = len(self.domains) * len(self.searchers) * len(self.allocators) * len(self.seeds)
+        if runs > MAX_RUNS:
+            raise ValueError(
+                f"the grid has {runs:,} runs ({len(self.seeds):,} seeds per method); at most "
+                f"{MAX_RUNS:,}: lower the seeds (--seeds, --runs)"
+            )
         # Builds (and so validates) every configuration once, and refuses duplicates.
         configs = self.configs()
         if len(set(configs)) != len(configs):
@@ -256,24 +281,34 @@ def seed_list(seeds: int | Sequence[int]) -> tuple[int, ...]:
         ValueError: for a non-positive count or a non-list.
     """
     if isinstance(seeds, bool):
-        raise ValueError(f"seeds must be a count or a list of integers, got {seeds!r}")
+        raise ValueError(f"seeds must be a count or a list of integers, got {reprlib.repr(seeds)}")
     if isinstance(seeds, int):
         if seeds < 1:
             raise ValueError(f"the number of seeds must be >= 1, got {seeds}")
+        if seeds > MAX_RUNS:
+            raise ValueError(
+                f"the number of seeds must be at most {MAX_RUNS:,} (runs per method), got "
+                f"{_large(seeds)}"
+            )
         return tuple(range(seeds))
     return tuple(_list(seeds, "seeds"))
 
 
+def _large(n: int) -> str:
+    """``n`` with thousands separators, or its order of magnitude when it is huge."""
+    return f"{n:,}" if n < 10**18 else f"about 10^{math.floor(math.log10(n))}"
+
+
 def _list(value: Any, what: str) -> list[Any]:
     if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
-        raise ValueError(f"{what} must be a list, got {value!r}")
+        raise ValueError(f"{what} must be a list, got {reprlib.repr(value)}")
     return list(value)
 
 
 def _names(value: Any, what: str) -> list[str]:
     names = _list(value, what)
     if not all(isinstance(n, str) for n in names):
-        raise ValueError(f"{what} must be a list of names, got {value!r}")
+        raise ValueError(f"{what} must be a list of names, got {reprlib.repr(value)}")
     return names
 
 

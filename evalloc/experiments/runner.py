@@ -16,6 +16,7 @@ been written, and ends with the same files as an uninterrupted grid.
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -37,7 +38,9 @@ from evalloc.experiments.storage import (
     check_writable,
     locked_results,
     locked_run,
+    remove_staging_debris,
     run_bytes,
+    run_folder_lock,
     verify_run,
     write_json_atomic,
     write_run,
@@ -96,15 +99,16 @@ def run_grid(
     backend = backend if backend is not None else SerialBackend()
     progress = progress if progress is not None else Progress()
     results = Path(results)
+    check_results_folder(results)  # before the lock creates anything, or the probe writes
     check_writable(results)
-    check_results_folder(results)  # before the lock creates anything
     with locked_results(results):
         stored: dict[RunConfig, StoredRun] = {}
         todo: list[RunConfig] = []
         redo: dict[RunConfig, str] = {}
         for config in configs:
             folder = results / config.folder_name
-            kept, reason = _finished_or_redo(folder, config)
+            with run_folder_lock(folder):  # an `evalloc run` writing it stops the grid here
+                kept, reason = _finished_or_redo(folder, config)
             if kept is not None:
                 stored[config] = kept
                 continue
@@ -123,7 +127,9 @@ def run_grid(
         progress.start(len(todo), len(stored))
         try:
             for result in backend.execute(todo, progress):
-                run = write_run(result, results / result.config.folder_name)
+                folder = results / result.config.folder_name
+                with run_folder_lock(folder):
+                    run = write_run(result, folder)
                 stored[result.config] = run
                 progress.run_finished(result.config.folder_name, result.wall_seconds)
         finally:
@@ -183,6 +189,8 @@ def run_one(
     backend = backend if backend is not None else SerialBackend()
     progress = progress if progress is not None else Progress()
     folder = Path(folder)
+    if os.path.islink(folder):
+        check_run_folder(folder)  # refuses the link before the probe could write through it
     check_writable(folder)
     with locked_run(folder):
         kept, reason = _finished_or_redo(folder, config, force=force)
@@ -215,9 +223,12 @@ def _finished_or_redo(
         NotOwnedError: for a folder holding anything evalloc did not write.
     """
     try:
-        return verify_run(folder, expected=config), None
+        run = verify_run(folder, expected=config)
     except CorruptRunError as err:
         reason = str(err)
+    else:
+        remove_staging_debris(folder)  # a writer killed after its summary landed
+        return run, None
     if not force:
         try:
             verify_run(folder)

@@ -38,6 +38,28 @@ from typing import Any
 from evalloc.core import checks
 
 POOLS = ("threads", "processes", "ray")
+
+#: The most workers a pool of each kind starts. Threads and processes are this
+#: machine's (a process holds the domain and an interpreter, ~100 MB; the OS runs out
+#: of threads near a few thousand); Ray's actors may spread over a cluster. Checked
+#: before any worker starts, so that a typo in --episode-workers is one line, not a
+#: machine brought to its knees.
+MAX_WORKERS = {"threads": 256, "processes": 256, "ray": 4096}
+
+
+def check_workers(workers: int, kind: str) -> int:
+    """``workers`` if a pool of ``kind`` may start that many, else a ``ValueError``."""
+    kind = checks.one_of(kind, "kind", POOLS)
+    n = checks.integer(workers, "workers", low=1)
+    if n > MAX_WORKERS[kind]:
+        raise ValueError(
+            f"--episode-workers {n:,} with --episode-pool {kind} would start {n:,} "
+            f"{'Ray actors' if kind == 'ray' else kind}; at most {MAX_WORKERS[kind]:,} "
+            "(the inline pool simulates any number in this process)"
+        )
+    return n
+
+
 #: Every way to run a generation's episodes: in this process, or on a pool.
 EPISODE_POOLS = ("inline", *POOLS)
 
@@ -92,8 +114,8 @@ class WorkerPool:
     def __init__(
         self, domain: Any, workers: int, kind: str = "processes", ray_address: str | None = None
     ) -> None:
-        self.workers = checks.integer(workers, "workers", low=1)
-        self.kind = checks.one_of(kind, "kind", POOLS)
+        self.workers = check_workers(workers, kind)
+        self.kind = kind
         self.domain = domain
         self._impl = _POOL_KINDS[kind](domain, self.workers, ray_address)
         self._free = list(range(self.workers))

@@ -120,9 +120,10 @@ def test_run_replaces_its_own_folder_and_keeps_nothing_else(tmp_path, capsys):
     assert cli([*RUN, "--out", out], capsys)[0] == 0
     first = snapshot(out)
     assert ".evalloc-run" in first and "summary.json" in first
-    # Damaged (the summary gone, a file truncated): redone in place, same bytes.
+    # Damaged (the summary and a data file gone): redone in place, same bytes. (A file
+    # whose bytes evalloc did not write is refused instead: tests/reliability/test_ownership.py.)
     (out / "summary.json").unlink()
-    (out / "returns.npy").write_bytes(b"\x93NUMPY")
+    (out / "returns.npy").unlink()
     assert cli([*RUN, "--out", out], capsys)[0] == 0
     again = snapshot(out)
     assert {k for k in again if k != "summary.json"} == {k for k in first if k != "summary.json"}
@@ -276,16 +277,18 @@ def test_a_run_file_replaced_by_a_link_is_not_written_through(results, tmp_path,
 def test_evalloc_debris_is_cleared_and_a_killed_commit_is_redone(results, capsys):
     reference = snapshot(results)
     run = run_folders(results)[0]
-    # A writer killed mid-commit: marker and some files moved in, no summary yet, and
-    # its temporary folder (pid 2**22 + 1: beyond pid_max, so not alive) left behind.
+    # A writer killed mid-commit: some files moved in, no summary yet, and its stamped
+    # temporary folder (pid 2**22 + 1: beyond pid_max, so not alive) left behind; and
+    # the temporary grid.json of a grid killed while writing it.
+    dead = 2**22 + 1
     (run / "summary.json").unlink()
     (run / "choices.npy").unlink()
-    staging = run / f".tmp-{2**22 + 1}-0123abcd"
+    staging = run / f".tmp-{dead}-0123abcd"
     staging.mkdir()
+    stamp = {"format": "evalloc-staging/1", "folder": staging.name, "pid": dead}
+    (staging / ".evalloc-staging").write_text(json.dumps(stamp))
     (staging / "choices.npy").write_bytes(b"partial")
-    # A grid of an older evalloc killed while replacing a run folder.
-    (results / ".trash-old-run-89abcdef").mkdir()
-    (results / ".tmp-grid.json-1-89abcdef").write_text('{\n  "format": "evalloc-grid/1", "ru')
+    (results / f".tmp-grid.json-{dead}-89abcdef").write_text('{\n  "format": "evalloc-grid/1"')
     status, _, err = cli([*GRID, "--out", results], capsys)
     assert status == 0, err
     assert without_timing(snapshot(results)) == without_timing(reference)
@@ -298,9 +301,9 @@ def test_a_live_writers_temporary_folder_is_left_alone(tmp_path):
     live = folder / f".tmp-{os.getppid()}-0123abcd"
     live.mkdir()
     check_run_folder(folder)  # evalloc's: may be written
-    from evalloc.experiments.storage import _remove_staging_debris
+    from evalloc.experiments.storage import remove_staging_debris
 
-    _remove_staging_debris(folder)
+    remove_staging_debris(folder)
     assert live.is_dir()
 
 
@@ -340,12 +343,14 @@ def test_report_refuses_a_folder_it_did_not_write(results, tmp_path, capsys, mak
     assert snapshot(out) == before
 
 
-def test_report_rewrites_its_own_folder_and_a_legacy_one(results, tmp_path, capsys):
+def test_report_rewrites_its_own_folder_only(results, tmp_path, capsys):
     assert cli(["report", results], capsys)[0] == 0
     assert cli(["report", results], capsys)[0] == 0  # marked: rewritten
-    legacy = tmp_path / "legacy"
-    legacy.mkdir()
-    (legacy / "runs.csv").write_bytes((results / "report" / "runs.csv").read_bytes())
-    (legacy / "report.md").write_text("old")
-    assert cli(["report", results, "--out", legacy], capsys)[0] == 0
-    assert (legacy / "report.md").read_text() != "old"
+    # A runs.csv with evalloc's header proves nothing: only the marker does.
+    unmarked = tmp_path / "unmarked"
+    unmarked.mkdir()
+    (unmarked / "runs.csv").write_bytes((results / "report" / "runs.csv").read_bytes())
+    (unmarked / "report.md").write_text("mine")
+    status, _, err = cli(["report", results, "--out", unmarked], capsys)
+    assert_one_line_error(status, err, ".evalloc-report")
+    assert (unmarked / "report.md").read_text() == "mine"

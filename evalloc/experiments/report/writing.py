@@ -25,7 +25,14 @@ from evalloc.experiments.plots import DOMAIN_TITLES, plot_curves
 from evalloc.experiments.report.claims import Claim, check_claims, paper_methods
 from evalloc.experiments.report.tables import method_table, ttest_table
 from evalloc.experiments.statistics import pairwise_ttests
-from evalloc.experiments.storage import RUNS_CSV_COLUMNS, find_runs, prepare_report_folder
+from evalloc.experiments.storage import (
+    RUNS_CSV_COLUMNS,
+    check_report_folder,
+    default_report_folder,
+    distinct_runs,
+    find_runs,
+    prepare_report_folder,
+)
 
 
 @dataclass(frozen=True)
@@ -38,6 +45,8 @@ class Report:
         methods: ``{domain: [method, ...]}``.
         claims: the paper's claims, checked.
         rejected: run folders that failed verification (left out), with the reason.
+        copies: run folders left out as copies of a run counted once (a run's identity
+            is its configuration), each with the folder counted instead.
     """
 
     path: Path
@@ -45,6 +54,7 @@ class Report:
     methods: dict[str, list[MethodRuns]]
     claims: list[Claim]
     rejected: list[tuple[Path, str]]
+    copies: list[tuple[Path, Path]]
 
 
 def write_report(
@@ -53,30 +63,33 @@ def write_report(
     """Figures, tables and the paper's claims from a results folder.
 
     Args:
-        results: a results folder (every verified run folder below it is used).
+        results: a results folder (every verified run folder below it is used, each
+            configuration once) or a single run folder.
         out: where to write ``report.md``, ``figures/``, ``runs.csv`` and the t-test
-            CSVs; ``results/report`` by default.
+            CSVs; ``results/report`` by default (a single run folder needs ``out``:
+            no report is written inside a run folder).
         title: the report's title.
 
     Returns:
         What was written and found.
 
     Raises:
-        ValueError: when ``results`` is not a folder or holds no verified run.
+        ValueError: when ``results`` is not a folder or holds no verified run, or
+            ``out`` cannot hold a report (checked before anything is written).
     """
     results = Path(results)
     if not results.is_dir():
         raise ValueError(f"results folder {results} does not exist or is not a folder")
-    out = Path(out) if out is not None else results / "report"
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"report folder {out} is a file; give a folder path")
-    runs, rejected = find_runs(results)
-    runs = [r for r in runs if out not in r.folder.parents]
+    out = Path(out) if out is not None else default_report_folder(results)
+    check_report_folder(out)  # refuses a folder evalloc did not write, touching nothing
+    found, rejected = find_runs(results)
+    found = [r for r in found if out not in r.folder.parents]
+    runs, copies = distinct_runs(found, results)
     if not runs:
         raise ValueError(
             f"no finished runs in {results} (run `evalloc grid` or `evalloc reproduce`)"
         )
-    prepare_report_folder(out)  # refuses a folder evalloc did not write, touching nothing
+    prepare_report_folder(out)
     methods = collect(runs)
     figures: list[Path] = []
     for domain, ms in methods.items():
@@ -94,9 +107,9 @@ def write_report(
                 figures.append(plot_curves(shown, which, path, figure_title))
     claims = check_claims(methods)
     _write_runs_csv(methods, out / "runs.csv")
-    text = _markdown(results, out, methods, claims, rejected, title)
+    text = _markdown(results, out, methods, claims, rejected, copies, title)
     (out / "report.md").write_text(text, encoding="utf-8", errors="backslashreplace")
-    return Report(out / "report.md", figures, methods, claims, rejected)
+    return Report(out / "report.md", figures, methods, claims, rejected, copies)
 
 
 def _figure_sets(ms: list[MethodRuns], domain: str) -> list[tuple[str, list[MethodRuns]]]:
@@ -170,6 +183,7 @@ def _markdown(
     methods: dict[str, list[MethodRuns]],
     claims: list[Claim],
     rejected: list[tuple[Path, str]],
+    copies: list[tuple[Path, Path]],
     title: str | None,
 ) -> str:
     n_runs = sum(m.n_runs for ms in methods.values() for m in ms)
@@ -262,6 +276,17 @@ def _markdown(
             "These folders failed verification and were not used:",
             "",
             *[f"- `{folder}`: {reason}" for folder, reason in rejected],
+            "",
+        ]
+    if copies:
+        lines += [
+            "## Copies left out",
+            "",
+            "A run's identity is its configuration: these folders hold a run counted "
+            "above from another folder (a backup, a grid written inside another), so "
+            "they were not counted again:",
+            "",
+            *[f"- `{copy}`: the run of `{kept}`" for copy, kept in copies],
             "",
         ]
     return "\n".join(lines)
