@@ -20,6 +20,7 @@ line. The allocators that read priors derive from
 
 from __future__ import annotations
 
+import inspect
 from typing import Any
 
 from evalloc.core.kernels import KERNELS, check_psd, euclidean_distances, kernel_correlation
@@ -40,10 +41,22 @@ def make_prior(name: str, **params: Any) -> Any:
     """
     if name not in PRIORS:
         raise ValueError(f"unknown prior {name!r}; known: {', '.join(PRIORS)}")
+    hook = PRIORS[name]
+    accepted = [
+        p.name
+        for p in inspect.signature(hook).parameters.values()
+        if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)
+    ]
+    unknown = sorted(set(params) - set(accepted))
+    if unknown:
+        raise ValueError(
+            f"prior {name!r} has no parameter {', '.join(unknown)}; "
+            f"allowed: {', '.join(accepted) or 'none'}"
+        )
     try:
-        return PRIORS[name](**params)
+        return hook(**params)
     except TypeError as err:
-        raise ValueError(f"prior {name!r}: {err}") from None
+        raise ValueError(f"prior {name!r}: {err}; allowed: {', '.join(accepted)}") from None
 
 
 __all__ = [

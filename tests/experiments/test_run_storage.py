@@ -91,12 +91,18 @@ def test_rewriting_replaces_a_stale_folder_evalloc_wrote(tmp_path):
     folder = tmp_path / "run"
     write_run(fake_result(), folder)
     (folder / "summary.json").unlink()
-    (folder / "returns.npy").write_bytes(b"half written")
+    (folder / "returns.npy").unlink()
     write_run(fake_result(), folder)
     verify_run(folder, expected=CONFIG)
     names = ".evalloc-run config.json returns.npy choices.npy champion_returns.npy"
     names += " generations.csv champion.json summary.json"
     assert sorted(p.name for p in folder.iterdir()) == sorted(names.split())
+    # Bytes evalloc did not write are never replaced, even under a run file's name.
+    (folder / "summary.json").unlink()
+    (folder / "returns.npy").write_bytes(b"half written")
+    with pytest.raises(NotOwnedError, match=r"returns\.npy is not the file evalloc wrote"):
+        write_run(fake_result(), folder)
+    assert (folder / "returns.npy").read_bytes() == b"half written"
 
 
 def test_a_half_written_folder_without_the_marker_is_not_replaced(tmp_path):
@@ -181,9 +187,12 @@ def test_find_runs_skips_temporary_folders(tmp_path):
 def test_lock_clears_evalloc_debris_and_refuses_files_and_a_second_writer(tmp_path):
     with locked_results(tmp_path):  # an empty folder becomes a results folder
         pass
-    (tmp_path / ".tmp-run-1-abcd1234").mkdir()  # a killed writer's empty temporary folder
+    dead = 2**22 + 1  # beyond pid_max: no live process
+    (tmp_path / f".tmp-grid.json-{dead}-abcd1234").write_text("")  # a killed grid's
+    (tmp_path / ".tmp-run-1-abcd1234").mkdir()  # not provably evalloc's: kept
     with locked_results(tmp_path):
-        assert not (tmp_path / ".tmp-run-1-abcd1234").exists()
+        assert not (tmp_path / f".tmp-grid.json-{dead}-abcd1234").exists()
+        assert (tmp_path / ".tmp-run-1-abcd1234").is_dir()
         with pytest.raises(ValueError, match="another evalloc process"), locked_results(tmp_path):
             pass
     with locked_results(tmp_path):  # released
@@ -200,6 +209,8 @@ def test_a_first_write_killed_before_its_marker_is_redone(tmp_path):
     folder = tmp_path / "run"
     staging = folder / f".tmp-{2**22 + 1}-0123abcd"
     staging.mkdir(parents=True)
+    stamp = {"format": "evalloc-staging/1", "folder": staging.name, "pid": 2**22 + 1}
+    (staging / ".evalloc-staging").write_text(json.dumps(stamp))
     (staging / "config.json").write_bytes(b'{"partial')
     check_run_folder(folder)
     write_run(fake_result(), folder)

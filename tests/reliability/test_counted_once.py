@@ -30,8 +30,9 @@ def runs_of(results: Path) -> list[Path]:
 
 
 def backup_folder(results: Path) -> int:
+    runs = runs_of(results)[:2]
     (results / "backup").mkdir()
-    for run in runs_of(results)[:2]:
+    for run in runs:
         shutil.copytree(run, results / "backup" / run.name)
     return 2
 

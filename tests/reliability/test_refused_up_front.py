@@ -231,11 +231,12 @@ def test_episode_workers_beyond_the_pools_limit_are_refused_up_front(
 
 
 def test_the_worker_pool_itself_bounds_its_workers():
-    from evalloc.domains import make_domain
+    from evalloc.domains import get_domain
     from evalloc.runtime import WorkerPool
 
-    with pytest.raises(ValueError, match="at most 256"):
-        WorkerPool(make_domain("mountain-car"), 100_000, "threads")
+    for kind in ("threads", "processes", "ray"):
+        with pytest.raises(ValueError, match=f"at most {MAX_WORKERS[kind]:,}"):
+            WorkerPool(get_domain("mountain-car"), 100_000, kind)
 
 
 @pytest.mark.parametrize(
