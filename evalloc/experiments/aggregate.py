@@ -127,7 +127,7 @@ def _labels(keys: Sequence[tuple[Any, ...]]) -> list[str]:
     # Methods of different sizes side by side: every label says its size (so that none
     # reads as the paper's method, nor stands beside the paper's numbers).
     mixed = len({k[4:] for k in keys}) > 1
-    champions_differ = len({k[7] for k in keys}) > 1
+    champions_differ = len({k[7:8] for k in keys}) > 1
     for i, k in enumerate(keys):
         if mixed or labels[i] in _clashing(labels):
             sizes = f"{k[5]}x{k[6]}" if k[8] == "fixed" else f"adaptive {k[9]}, <= {k[6]}"

@@ -26,7 +26,7 @@ from typing import Any
 
 from evalloc.core.extras import require
 from evalloc.experiments.config import RunConfig
-from evalloc.experiments.storage import StoredRun, find_runs
+from evalloc.experiments.storage import StoredRun, distinct_runs, find_runs
 
 TABLES = ("runs", "generations")
 #: The per-episode arrays ``episodes=True`` adds, by column name.
@@ -70,7 +70,8 @@ def load_results(
         MissingExtraError: ``frame=True`` without pandas.
 
     Run folders that fail verification are left out with a warning naming them, never
-    silently.
+    silently; so are copies of a run (a backup below ``folder``, say): each
+    configuration is one row (:func:`~evalloc.experiments.storage.distinct_runs`).
     """
     if table not in TABLES:
         raise ValueError(f"table must be one of {', '.join(TABLES)}, got {table!r}")
@@ -91,6 +92,16 @@ def load_results(
         warnings.warn(
             f"{len(rejected)} run folder(s) under {folder} failed verification and are "
             f"left out: {shown}{more}",
+            stacklevel=2,
+        )
+    runs, copies = distinct_runs(runs, folder)
+    if copies:
+        shown = "; ".join(f"{copy} (a copy of {kept})" for copy, kept in copies[:3])
+        more = f" (and {len(copies) - 3} more)" if len(copies) > 3 else ""
+        warnings.warn(
+            f"{len(copies)} run folder(s) under {folder} hold a run already counted from "
+            f"another folder (a run's identity is its configuration) and are left out: "
+            f"{shown}{more}",
             stacklevel=2,
         )
     if not runs:

@@ -25,9 +25,9 @@ Atomicity: a run is written into a temporary folder inside its folder (named
 that folder and that pid), each file flushed to disk, then moved into place file by file
 with ``os.replace``. First comes the marker in its *writing* form, which lists the
 sha256 of every file the write may leave in the folder (the new files and the old ones
-it replaces); then the data files; ``summary.json`` last; then the marker in its final
-form. A run counts as finished only when :func:`verify_run` accepts it (every hash,
-size, shape and headline number checks out). Writing in place (rather than renaming a
+it replaces); then the data files; then the marker in its final form (the sha256 of the
+new data files); ``summary.json`` last. A run counts as finished only when
+:func:`verify_run` accepts it (every hash, size, shape and headline number checks out). Writing in place (rather than renaming a
 whole folder) works for any folder the user names, the current one or a mount point
 included.
 
@@ -265,12 +265,13 @@ def write_run(result: RunResult, folder: Path) -> StoredRun:
 
 
 def _commit(staging: Path, folder: Path, names: list[str], marker: bytes) -> None:
-    """Move the staged files into ``folder``: the writing marker first, the summary
-    last, then the final marker.
+    """Move the staged files into ``folder``: the writing marker first, then the data
+    files, the final marker, and the summary last.
 
-    Killed at any point, the folder holds the writing marker, which vouches for every
-    file there (old or new), and no summary that matches the files, so the next write
-    may redo it; never a mix that verifies, nor a file evalloc cannot prove is its own.
+    Killed at any point before the summary, the folder holds a marker that vouches for
+    every file there (the writing marker: old or new; the final one: the new files)
+    and no summary, so the next write may redo it; never a mix that verifies, nor a
+    file evalloc cannot prove is its own.
     """
     os.replace(staging / RUN_MARKER, folder / RUN_MARKER)
     _fsync_dir(folder)
@@ -279,18 +280,21 @@ def _commit(staging: Path, folder: Path, names: list[str], marker: bytes) -> Non
         (folder / stale).unlink(missing_ok=True)  # e.g. a champion.json the new run lacks
     for name in names:
         os.replace(staging / name, folder / name)
-    _fsync_dir(folder)  # the data files' names are durable before the summary's
+    # Every data file is now the new one, which the final marker lists: it can replace
+    # the writing marker before the summary lands, so that the summary stays the last
+    # step (a run whose summary is there is finished; nothing remains to be stopped).
+    _finish_marker(folder, staging, marker)
+    _fsync_dir(folder)  # the data files' and marker's names are durable before the summary's
     os.replace(staging / SUMMARY, folder / SUMMARY)
     _fsync_dir(folder)
-    _finish_marker(folder, staging, marker)
     (staging / STAGING_STAMP).unlink()
     staging.rmdir()
     _fsync_dir(folder)
 
 
 def _finish_marker(folder: Path, staging: Path, marker: bytes) -> None:
-    """Replace the writing marker of a finished write with the final one (whose bytes
-    depend on nothing but the format, as every run file but the timing does)."""
+    """Replace the writing marker with the final one (whose bytes depend on the
+    configuration alone, as every run file but the summary's timing does)."""
     _write_synced(staging / RUN_MARKER, marker)
     os.replace(staging / RUN_MARKER, folder / RUN_MARKER)
 
@@ -684,7 +688,7 @@ def check_run_folder(folder: Path) -> dict[str, str]:
         listed = manifest.get(entry.name)
         if digest in writing.get(entry.name, ()):
             continue
-        if _manifest_entry(listed) and listed["sha256"] == digest:
+        if isinstance(listed, Mapping) and _manifest_entry(listed) and listed["sha256"] == digest:
             continue
         if entry.name == SUMMARY and manifest:
             continue  # judged below, against the files it lists

@@ -130,7 +130,27 @@ def drop_summary(folder: Path) -> None:
     (folder / "summary.json").unlink()
 
 
-@pytest.mark.parametrize("damage", [truncate, flip_byte, drop_summary])
+def drop_returns(folder: Path) -> None:
+    (folder / "returns.npy").unlink()
+
+
+@pytest.mark.parametrize("damage", [truncate, flip_byte])
+def test_a_file_whose_bytes_evalloc_did_not_write_is_refused_not_redone(tmp_path, damage):
+    # A checksum that does not match proves evalloc did not write those bytes: they are
+    # not replaced (tests/reliability/test_ownership.py tries every run file).
+    from evalloc.experiments.storage import NotOwnedError
+
+    grid = small_grid(seeds=(0,))
+    configs = grid.configs()
+    run_grid(configs, tmp_path, SerialBackend())
+    damage(tmp_path / configs[2].folder_name)
+    before = folder_contents(tmp_path)
+    with pytest.raises(NotOwnedError, match="is not the file evalloc wrote"):
+        run_grid(configs, tmp_path, SerialBackend())
+    assert folder_contents(tmp_path) == before
+
+
+@pytest.mark.parametrize("damage", [drop_summary, drop_returns])
 def test_a_damaged_run_is_detected_and_redone(tmp_path, damage):
     grid = small_grid(seeds=(0,))
     configs = grid.configs()

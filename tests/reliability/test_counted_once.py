@@ -160,3 +160,15 @@ def test_mixed_size_methods_keep_their_size_and_no_paper_number(tmp_path, capsys
         assert f"pop {pops[m.allocator]}" in m.label, m.label
     table = method_table(methods, "mountain-car")
     assert "≈" not in table, table  # no paper number beside methods of mixed sizes
+
+
+@pytest.mark.parametrize("make", COPIES, ids=lambda f: f.__name__)
+def test_load_results_counts_each_run_once_too(tmp_path, grid_results, make):
+    from evalloc.experiments import load_results
+
+    results = tmp_path / "D"
+    shutil.copytree(grid_results, results)
+    copies = make(results)
+    with pytest.warns(UserWarning, match=f"{copies} run folder"):
+        rows = load_results(results, frame=False)
+    assert len(rows) == 4

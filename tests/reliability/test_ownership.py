@@ -220,7 +220,7 @@ def _rmdir(path, *args, **kwargs):
     return _real_rmdir(path, *args, **kwargs)
 os.replace, os.rmdir = _replace, _rmdir
 """
-STEPS = 10  # the writing marker, six data files, the summary, the final marker, rmdir
+STEPS = 10  # the writing marker, six data files, the final marker, the summary, rmdir
 SCENARIOS = [None, "s3"]  # a first write; --force over a finished run of another seed
 
 
