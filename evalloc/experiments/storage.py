@@ -27,9 +27,9 @@ with ``os.replace``. First comes the marker in its *writing* form, which lists t
 sha256 of every file the write may leave in the folder (the new files and the old ones
 it replaces); then the data files; then the marker in its final form (the sha256 of the
 new data files); ``summary.json`` last. A run counts as finished only when
-:func:`verify_run` accepts it (every hash, size, shape and headline number checks out). Writing in place (rather than renaming a
-whole folder) works for any folder the user names, the current one or a mount point
-included.
+:func:`verify_run` accepts it (every hash, size, shape and headline number checks
+out). Writing in place (rather than renaming a whole folder) works for any folder the
+user names, the current one or a mount point included.
 
 Ownership: evalloc deletes or replaces only what it can prove it wrote, and the proof is
 the bytes. A file in a run folder is evalloc's when its sha256 is one the folder's
