@@ -188,6 +188,10 @@ class PriorAwareAllocator(WarmUpAllocator):
             scale = max(abs(low), abs(high))
         if not 0.0 < scale < math.inf:
             return 0.0, 1.0  # nothing but zeros
+        # A subnormal scale's reciprocal overflows to inf (and sigma * inf is NaN):
+        # standardize by the smallest normal float instead, which keeps every
+        # standardized value finite and the order of the means unchanged.
+        scale = max(scale, sys.float_info.min)
         return 0.5 * low + 0.5 * high, 1.0 / scale
 
     def _shrunk_means(self, sigma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
