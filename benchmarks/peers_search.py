@@ -395,39 +395,45 @@ def part_cma(args: argparse.Namespace) -> None:
     sweep = [e for e in args.sweep if e <= args.episodes]
     fixed = [f"evalloc-fixed-{a}-{e}" for a in args.fixed_allocators for e in sweep]
     adaptive = [f"evalloc-adaptive-{a}" for a in args.allocators]
-    peers = list(PEERS)
+    peers = list(args.peers)
     size = {"episodes": args.episodes, "population": 20, "champion_episodes": 500}
     design = list(args.design_seeds)
     held_out = list(args.seeds)
-    design_tasks = [
-        Task(m, d, s, **size) for s in design for d in args.domains for m in fixed + adaptive
-    ]
-    tasks = [
-        Task(m, d, s, **size)
-        for s in held_out
-        for d in args.domains
-        for m in adaptive + fixed + peers
-    ]
     began = time.perf_counter()
-    design_results = run_all(design_tasks, args.workers, args.cache)
-    results = run_all(tasks, args.workers, args.cache)
+    chosen = dict(args.chosen)
+    if set(args.domains) - {d for d, _ in chosen}:  # choose them on the design seeds
+        design_tasks = [
+            Task(m, d, s, **size) for s in design for d in args.domains for m in fixed + adaptive
+        ]
+        design_results = run_all(design_tasks, args.workers, args.cache)
     print(f"# CMA-ES, population 20, linear policy, {args.episodes:,} episodes per run")
-    print(f"design seeds {design}; held-out seeds {held_out}; {time.perf_counter() - began:.0f} s")
-    print()
     for domain in args.domains:
+        if domain in chosen:
+            best_adaptive, oracle = chosen[domain]
+            print(f"{domain}: oracle fixed {oracle}, best adaptive {best_adaptive} (given)")
+            continue
 
         def design_online(m: str, domain: str = domain) -> float:
             return float(np.mean([design_results[m, domain, s].online for s in design]))
 
         oracle = max(fixed, key=design_online)
         best_adaptive = max(adaptive, key=design_online)
-        print(f"design seeds, {domain}: oracle fixed = {oracle}; best adaptive = {best_adaptive}")
+        chosen[domain] = (best_adaptive, oracle)
+        print(f"design seeds {design}, {domain}: oracle fixed = {oracle}; best adaptive = "
+              f"{best_adaptive}")  # fmt: skip
         for m in adaptive + fixed:
             print(f"  {m}: {design_online(m):,.1f}")
-        print()
-        others = [best_adaptive, oracle, *peers]
-        others += [m for m in adaptive + fixed if m not in others]
-        print(table(results, others, domain, held_out, best_adaptive))
+    print()
+    # On the held-out seeds: every adaptive allocator, the oracle fixed e, the peers.
+    methods = {d: [chosen[d][0], chosen[d][1], *peers] for d in args.domains}
+    for d in args.domains:
+        methods[d] += [m for m in adaptive if m not in methods[d]]
+    tasks = [Task(m, d, s, **size) for s in held_out for d in args.domains for m in methods[d]]
+    results = run_all(tasks, args.workers, args.cache)
+    print(f"held-out seeds {held_out}; {time.perf_counter() - began:.0f} s in all")
+    print()
+    for domain in args.domains:
+        print(table(results, methods[domain], domain, held_out, chosen[domain][0]))
 
 
 def part_neat(args: argparse.Namespace) -> None:
@@ -455,12 +461,23 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--population", type=int, default=None, help="NEAT's (default 100)")
     parser.add_argument("--domains", nargs="+", default=list(DOMAINS), choices=DOMAINS)
     parser.add_argument(
+        "--chosen",
+        nargs=3,
+        action="append",
+        default=[],
+        metavar=("DOMAIN", "BEST_ADAPTIVE", "ORACLE_FIXED"),
+        help="skip choosing on the design seeds for DOMAIN: the adaptive method and the "
+        "fixed-e method already chosen there (repeatable)",
+    )
+    parser.add_argument(
         "--cache", type=Path, default=None, help="keep outcomes here (JSON lines) and reuse them"
     )
     parser.add_argument("--allocators", nargs="+", default=list(TUNING_FREE))
     parser.add_argument("--fixed-allocators", nargs="+", default=["ie", "thompson"])
+    parser.add_argument("--peers", nargs="+", default=list(PEERS), choices=list(PEERS))
     parser.add_argument("--sweep", nargs="+", type=int, default=[20, 40, 100, 200, 400])
     args = parser.parse_args(argv)
+    args.chosen = [(d, (a, f)) for d, a, f in args.chosen]
     args.seeds = range(200, 200 + args.seeds)
     args.design_seeds = range(100, 100 + args.design_seeds)
     if args.part == "cma":

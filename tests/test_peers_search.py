@@ -32,11 +32,12 @@ def test_the_cma_part_runs_every_method_and_prints_paired_tables(tmp_path, capsy
     argv += ["--sweep", "20", "40", "--domains", "scheduling", "--cache", str(cache)]
     bench.main(argv)
     out = capsys.readouterr().out
-    for method in (*bench.PEERS, "evalloc-adaptive-thompson", "evalloc-fixed-ie-40"):
+    for method in (*bench.PEERS, "evalloc-adaptive-thompson"):
         assert f"| {method} |" in out or f"| **{method}** |" in out, method
-    assert "oracle fixed = evalloc-fixed-ie-" in out
+    assert "oracle fixed = evalloc-fixed-ie-" in out and "| evalloc-fixed-ie-" in out
     outcomes = cache.read_text().splitlines()
-    assert len(outcomes) == 1 * 3 + 2 * 7  # design: fixed and adaptive; held out: all
+    # design: the sweep and the adaptive run; held out: adaptive, the oracle, the peers
+    assert len(outcomes) == 1 * 3 + 2 * 6
     bench.main(argv)  # a second time everything comes from the cache
     assert cache.read_text().splitlines() == outcomes
     assert capsys.readouterr().out.count("| racing |") == 1
