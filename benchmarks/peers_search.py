@@ -401,7 +401,7 @@ def part_cma(args: argparse.Namespace) -> None:
     held_out = list(args.seeds)
     began = time.perf_counter()
     chosen = dict(args.chosen)
-    if set(args.domains) - {d for d, _ in chosen}:  # choose them on the design seeds
+    if set(args.domains) - set(chosen):  # choose them on the design seeds
         design_tasks = [
             Task(m, d, s, **size) for s in design for d in args.domains for m in fixed + adaptive
         ]
