@@ -17,6 +17,7 @@ nav:
   - Paper report: paper-report/report.md
   - Issue notes:
       - Beyond the paper: issue-notes/beyond-the-paper.md
+      - One rule (moderated-ie): issue-notes/one-rule.md
       - Protocol speed: issue-notes/protocol-speed.md
       - Searchers: issue-notes/searchers.md
   - API reference: []  # filled by docs/site/hooks.py: one page per public module
