@@ -51,10 +51,8 @@ def generations(draw):
     )
     prior = None
     if draw(st.booleans()):
-        # Priors stay in the normal range: a prior spread that is subnormal still breaks
-        # the prior-reading index rules (test_a_subnormal_prior_spread below).
-        means = draw(st.lists(magnitudes(-300, 300), min_size=k, max_size=k))
-        stds = draw(st.lists(magnitudes(-300, 300), min_size=k, max_size=k))
+        means = draw(st.lists(magnitudes(), min_size=k, max_size=k))
+        stds = draw(st.lists(magnitudes(), min_size=k, max_size=k))
         prior = Prior(mean=np.array(means), std=np.abs(np.array(stds)))
     batch = draw(st.integers(1, 3))
     return k, budget, returns, prior, batch
@@ -157,19 +155,3 @@ def test_interval_estimations_own_deviation_is_in_the_returns_units_at_any_scale
             [2.0 + ie.z * np.sqrt(2.0) / np.sqrt(2), 2.25 + ie.z * np.sqrt(0.125) / np.sqrt(2)],
             rtol=1e-12,
         )
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason="known, open: prior means a subnormal apart standardize by 1 / (a subnormal "
-    "spread) and the index rules pick no candidate (MOSS, KG, AdaUCB) or the Kalman "
-    "filter refuses its covariance; found by this suite, left to the allocators' owners",
-)
-@pytest.mark.parametrize("name", ["moss", "kg", "ada-ucb", "kalman"])
-def test_a_subnormal_prior_spread(name):
-    prior = Prior(mean=np.array([0.0, -1e-308]), std=np.array([0.0, 1e51]))
-    alloc = make_allocator(name)
-    alloc.start(2, 3, prior=prior)
-    rng = np.random.default_rng(0)
-    for _ in range(3):
-        alloc.observe(alloc.select(rng), 0.0)
