@@ -108,8 +108,8 @@ def test_the_fixed_budget_is_the_paper_loop_whichever_way_it_is_given():
         ({"generations": 4}, "not generations"),
     ],
 )
-def test_bad_adaptive_budgets_are_refused_before_any_episode(kwargs, message):
-    domain = get_domain("mountain-car")
+def test_bad_adaptive_budgets_are_refused_before_any_episode(kwargs, message, monkeypatch):
+    domain = get_domain("mountain-car")  # the registry's one instance: patched, then restored
     calls = []
     domain_episode = domain.episode
 
@@ -117,7 +117,7 @@ def test_bad_adaptive_budgets_are_refused_before_any_episode(kwargs, message):
         calls.append(1)
         return domain_episode(policy, start)
 
-    domain.episode = counted  # type: ignore[method-assign]
+    monkeypatch.setattr(domain, "episode", counted)
     neat = make_searcher("neat", domain, population=10, rng=np.random.default_rng(3))
     options = {"generations": None, "total_episodes": 100, "episodes_per_generation": 50}
     with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
