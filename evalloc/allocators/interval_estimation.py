@@ -41,6 +41,30 @@ class IntervalEstimationState(NamedTuple):
     own: bool  # sigma(p) from p's own returns (else the pooled value)
 
 
+def confidence_z(alpha: float) -> tuple[float, float]:
+    """``(alpha, z)``: ``alpha`` checked (0 < alpha < 100) and Algorithm 3's
+    ``z = Phi^-1(0.5 + (100 - alpha) / 200)``, the one z of every interval-estimation rule.
+
+    Raises:
+        ValueError: for an alpha outside (0, 100).
+    """
+    a = checks.real(
+        alpha,
+        "alpha",
+        low=0.0,
+        high=100.0,
+        low_open=True,
+        high_open=True,
+        why="it sets a (100 - alpha)% confidence interval",
+    )
+    # scipy.special's ndtri is what scipy.stats.norm.ppf calls, so z is the same to
+    # the last bit; importing it here, not scipy.stats at module level, keeps
+    # `import evalloc.allocators` cheap (scipy.stats takes about 0.6 s to import).
+    from scipy.special import ndtri
+
+    return a, float(ndtri(0.5 + (100.0 - a) / 200.0))  # z((100 - alpha) / 200)
+
+
 class IntervalEstimation(WarmUpAllocator):
     """Algorithm 3: one episode each in index order, then the highest upper bound.
 
@@ -75,24 +99,9 @@ class IntervalEstimation(WarmUpAllocator):
 
     def __init__(self, alpha: float = 20.0, std_estimate: str = "own") -> None:
         super().__init__()
-        a = checks.real(
-            alpha,
-            "alpha",
-            low=0.0,
-            high=100.0,
-            low_open=True,
-            high_open=True,
-            why="it sets a (100 - alpha)% confidence interval",
-        )
+        self.alpha, self.z = confidence_z(alpha)
         checks.one_of(std_estimate, "std_estimate", STD_ESTIMATES)
-        self.alpha = a
         self.std_estimate = std_estimate
-        # scipy.special's ndtri is what scipy.stats.norm.ppf calls, so z is the same to
-        # the last bit; importing it here, not scipy.stats at module level, keeps
-        # `import evalloc.allocators` cheap (scipy.stats takes about 0.6 s to import).
-        from scipy.special import ndtri
-
-        self.z = float(ndtri(0.5 + (100.0 - a) / 200.0))  # z((100 - alpha) / 200)
 
     def _on_start(self, prior: Prior | None) -> None:
         super()._on_start(prior)

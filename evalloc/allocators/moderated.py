@@ -54,7 +54,7 @@ import numba
 import numpy as np
 
 from evalloc.allocators.base import WarmUpAllocator
-from evalloc.core import checks
+from evalloc.allocators.interval_estimation import confidence_z
 
 #: Fewest candidates with a spread (two episodes, a nonzero sample variance) for a fit
 #: of (d0, s0^2); with fewer, the generation's shared deviation serves every candidate,
@@ -91,21 +91,7 @@ class ModeratedIntervalEstimation(WarmUpAllocator):
 
     def __init__(self, alpha: float = 20.0) -> None:
         super().__init__()
-        a = checks.real(
-            alpha,
-            "alpha",
-            low=0.0,
-            high=100.0,
-            low_open=True,
-            high_open=True,
-            why="it sets a (100 - alpha)% confidence interval",
-        )
-        self.alpha = a
-        # scipy.special.ndtri is what scipy.stats.norm.ppf calls (interval estimation's
-        # z to the last bit); imported here so that `import evalloc.allocators` is cheap.
-        from scipy.special import ndtri
-
-        self.z = float(ndtri(0.5 + (100.0 - a) / 200.0))  # z((100 - alpha) / 200)
+        self.alpha, self.z = confidence_z(alpha)  # interval estimation's own check and z
 
     def _choose_after_warm_up(self, rng: np.random.Generator) -> int:
         s = self._stats

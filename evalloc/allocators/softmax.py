@@ -131,15 +131,7 @@ def _boltzmann_draw(
             total += w
         else:
             weights[i] = 0.0
-    target = u * total
-    last = -1
-    for i in range(n):
-        if count[i] > 0:
-            target -= weights[i]
-            last = i
-            if target < 0.0:
-                return i
-    return last  # only when rounding leaves target >= 0 after the last weight
+    return _inverse_cdf(weights, count, total, u)
 
 
 @numba.njit(cache=True)
@@ -164,15 +156,7 @@ def _kept_draw(state: SoftmaxState, u: float) -> int:
     for i in range(n):
         if count[i] > 0:
             total += weights[i]
-    target = u * total
-    last = -1
-    for i in range(n):
-        if count[i] > 0:
-            target -= weights[i]
-            last = i
-            if target < 0.0:
-                return i
-    return last
+    return _inverse_cdf(weights, count, total, u)
 
 
 @numba.njit(cache=True)
@@ -190,3 +174,18 @@ def _observe_compiled(state: SoftmaxState, i: int, x: float) -> None:
 
 
 compiled_rule.register(SoftmaxState, _choose_compiled, _observe_compiled)
+
+
+@numba.njit(cache=True, inline="always")
+def _inverse_cdf(weights: np.ndarray, count: np.ndarray, total: float, u: float) -> int:
+    """The candidate where the weights of ``count > 0``, summed in index order, first
+    pass ``u * total``: the one walk of both draws."""
+    target = u * total
+    last = -1
+    for i in range(weights.shape[0]):
+        if count[i] > 0:
+            target -= weights[i]
+            last = i
+            if target < 0.0:
+                return i
+    return last  # only when rounding leaves target >= 0 after the last weight
