@@ -253,15 +253,25 @@ def test_a_killed_ray_worker_is_retried(tmp_path, reference):
     assert runs_only(without_timing(snapshot(out))) == runs_only(reference)
 
 
+RAY_OWN_BUG = "You have likely discovered a bug in Ray"
+
+
 @pytest.mark.slow
 def test_sigterm_stops_a_ray_grid_cleanly(tmp_path, reference):
     if not os.environ.get("CI"):
         pytest.importorskip("ray")
-    out = tmp_path / "g"
-    driver = start_grid(out, "ray", 2)
-    wait_for(lambda: finished_runs(out) >= 1, timeout=300, driver=driver)
-    os.kill(driver.pid, signal.SIGTERM)
-    _, err = driver.communicate(timeout=120)
+    for attempt in range(2):
+        out = tmp_path / f"g{attempt}"
+        driver = start_grid(out, "ray", 2)
+        wait_for(lambda: finished_runs(out) >= 1, timeout=300, driver=driver)  # noqa: B023
+        os.kill(driver.pid, signal.SIGTERM)
+        _, err = driver.communicate(timeout=120)
+        # Ray 2.61's core worker sometimes aborts on a task that completes while the
+        # driver shuts down ("Check failed: ... Tried to complete task that was not
+        # pending"), a failure inside Ray that it reports as its own bug: try once more.
+        # Any other outcome is evalloc's and is judged below.
+        if driver.returncode == 143 or RAY_OWN_BUG not in err:
+            break
     assert driver.returncode == 143, err
     assert "terminated (SIGTERM); finished runs are saved" in err, err
     run_grid(GRID.configs(), out, SerialBackend())
