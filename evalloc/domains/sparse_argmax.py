@@ -60,7 +60,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from evalloc.networks import IDENTITY, SIGMOID, SIGMOID_SLOPE, _activate
+from evalloc.networks import IDENTITY, SIGMOID, SIGMOID_SLOPE, activate
 
 # Plan kinds: how the outputs' argmax is taken.
 REFERENCE = 0  # forward_into in full, then the masked argmax
@@ -159,7 +159,7 @@ def build_plan(n_inputs, order, conn_ptr, sources, weights, bias, activation, ou
     seen = np.full(sources.shape[0], np.nan)
     hidden_value = np.empty(n_hidden)  # right at once for a node without connections
     for h in range(n_hidden):
-        hidden_value[h] = _activate(activation[order[hidden[h]]], bias[order[hidden[h]]])
+        hidden_value[h] = activate(activation[order[hidden[h]]], bias[order[hidden[h]]])
     return kind, hidden, w_out, b_out, tail_ptr, tail_src, tail_w, seen, hidden_value
 
 
@@ -211,7 +211,7 @@ def planned_argmax(
             s = bias[node]
             for j in range(conn_ptr[k], conn_ptr[k + 1]):
                 s += weights[j] * values[numba.uint64(sources[j])]
-            hidden_value[h] = _activate(activation[node], s)
+            hidden_value[h] = activate(activation[node], s)
         values[node] = hidden_value[h]
     # The largest sum, the first candidate with it and the second largest sum (== the
     # largest on a tie) as the sums are formed, without branches on the data: these
@@ -290,7 +290,7 @@ def sigmoid_argmax(sums, cand, n_cand):
     if top >= SATURATED:  # the largest output is exactly 1.0: the first candidate at 1.0
         for t in range(n_cand):
             s = sums[cand[t]]
-            if s >= SATURATED or (s >= MAYBE_SATURATED and _activate(SIGMOID, s) == 1.0):
+            if s >= SATURATED or (s >= MAYBE_SATURATED and activate(SIGMOID, s) == 1.0):
                 return cand[t]
         return _sigmoid_first_argmax(sums, cand, n_cand, np.inf)  # not reached
     tolerance = _tolerance(top)
@@ -310,7 +310,7 @@ def _sigmoid_first_argmax(sums, cand, n_cand, tolerance, top=0.0):
         s = sums[cand[t]]
         if top - s > tolerance:
             continue
-        y = _activate(SIGMOID, s)
+        y = activate(SIGMOID, s)
         if best < 0 or y > best_y or (np.isnan(y) and not np.isnan(best_y)):
             best = cand[t]
             best_y = y

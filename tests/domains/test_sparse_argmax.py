@@ -26,7 +26,7 @@ from evalloc.networks import (
     SIGMOID,
     TANH,
     Network,
-    _activate,
+    activate,
     forward_into,
     linear_network,
     mlp_n_params,
@@ -40,7 +40,7 @@ def sigmoid(s: np.ndarray) -> np.ndarray:
     last bit from the libm exp that compiled code and the forward pass use)."""
     y = np.empty_like(s)
     for i in range(s.shape[0]):
-        y[i] = _activate(SIGMOID, s[i])
+        y[i] = activate(SIGMOID, s[i])
     return y
 
 
