@@ -107,7 +107,7 @@ def load_results(
     if not runs:
         raise ValueError(f"no finished runs in {folder} (run `evalloc grid` first)")
     if table == "runs":
-        rows = [_run_row(run, folder, episodes) for run in runs]
+        rows = [run_row(run, folder, episodes) for run in runs]
     else:
         rows = [row for run in runs for row in _generation_rows(run, folder)]
     if frame is None:
@@ -134,7 +134,17 @@ def _config_columns(run: StoredRun, root: Path) -> dict[str, Any]:
     return row
 
 
-def _run_row(run: StoredRun, root: Path, episodes: bool) -> dict[str, Any]:
+def run_row(run: StoredRun, root: Path, episodes: bool = False) -> dict[str, Any]:
+    """One row of the runs table: what :func:`load_results` gives for ``run``.
+
+    Args:
+        run: a verified run.
+        root: the results folder the row's ``folder`` is relative to.
+        episodes: add the per-episode arrays (:data:`EPISODE_ARRAYS`).
+
+    The report's ``runs.csv`` is written from these rows, so it and :func:`load_results`
+    cannot disagree.
+    """
     row = _config_columns(run, root)
     for key, value in run.summary.items():
         if key not in _NOT_SCALAR and not isinstance(value, (dict, list)):

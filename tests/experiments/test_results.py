@@ -120,3 +120,24 @@ def test_a_corrupt_run_is_left_out_with_a_warning_and_bad_arguments_are_refused(
     (tmp_path / "empty").mkdir()
     with pytest.raises(ValueError, match="no finished runs"):
         load_results(tmp_path / "empty")
+
+
+def test_the_reports_runs_csv_is_the_runs_table(results, tmp_path):
+    """runs.csv is written from load_results' rows: the two agree on every run."""
+    import csv
+
+    from evalloc.experiments.report import write_report
+
+    write_report(results, tmp_path / "report")
+    with open(tmp_path / "report" / "runs.csv", newline="") as f:
+        written = {row["folder"]: row for row in csv.DictReader(f)}
+    table = load_results(results, frame=False)
+    assert len(written) == len(table) == 4
+    for row in table:
+        csv_row = written[row["folder"]]
+        for column in ("domain", "searcher", "allocator", "seed", "population", "generations"):
+            assert csv_row[column] == str(row[column]), column
+        assert json.loads(csv_row["allocator_params"]) == row["allocator_params"]
+        assert float(csv_row["online_mean_return"]) == row["online_mean_return"]
+        assert float(csv_row["champion_mean_return"]) == row["champion_mean_return"]
+        assert csv_row["code_commit"] == str(row["code_commit"])

@@ -20,10 +20,12 @@ import csv
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from evalloc.experiments.aggregate import MethodRuns, collect
+from evalloc.experiments.config import RunConfig
 from evalloc.experiments.plots import (
     DOMAIN_TITLES,
     display_name,
@@ -33,6 +35,7 @@ from evalloc.experiments.plots import (
 )
 from evalloc.experiments.report.claims import Claim, check_claims, paper_methods
 from evalloc.experiments.report.tables import method_table, ttest_table
+from evalloc.experiments.results import run_row
 from evalloc.experiments.statistics import pairwise_ttests
 from evalloc.experiments.storage import (
     RUNS_CSV_COLUMNS,
@@ -119,7 +122,8 @@ def write_report(
                 path = out / "figures" / f"paired-difference-{domain}{suffix}.png"
                 figures.append(plot_paired_differences(shown, reference, path))
     claims = check_claims(methods)
-    _write_runs_csv(methods, out / "runs.csv")
+    rows = {run.config: run_row(run, results) for run in runs}
+    _write_runs_csv(methods, rows, out / "runs.csv")
     text = _markdown(results, out, methods, claims, rejected, copies, title)
     (out / "report.md").write_text(text, encoding="utf-8", errors="backslashreplace")
     return Report(out / "report.md", figures, methods, claims, rejected, copies)
@@ -185,45 +189,51 @@ def _figure_lines(ms: list[MethodRuns], domain: str) -> list[str]:
     return lines
 
 
-def _write_runs_csv(methods: dict[str, list[MethodRuns]], path: Path) -> None:
-    """One row per run: what it was (every setting), what it measured, which code."""
+def _write_runs_csv(
+    methods: dict[str, list[MethodRuns]], rows: dict[RunConfig, dict[str, Any]], path: Path
+) -> None:
+    """One row per run, in the report's order of methods: what it was (every setting),
+    what it measured, which code; each taken from the run's row of
+    :func:`~evalloc.experiments.results.load_results` (``rows``, by configuration)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w", newline="", encoding="utf-8", errors="backslashreplace") as f:
         writer = csv.writer(f, lineterminator="\n")
         writer.writerow(RUNS_CSV_COLUMNS)
-        for domain, ms in methods.items():
+        for ms in methods.values():
             for m in ms:
-                commits = m.code_commits or ("unknown",) * m.n_runs
-                made = m.generations_made or tuple(c.max_generations for c in m.configs)
-                for config, online, champion, wall, commit, generations in zip(
-                    m.configs, m.online, m.champion, m.wall_seconds, commits, made, strict=True
-                ):
-                    writer.writerow(
-                        [
-                            domain,
-                            m.label,
-                            m.searcher,
-                            _json(config.searcher_params),
-                            m.allocator,
-                            _json(config.allocator_params),
-                            config.prior or "",
-                            config.episode_workers,
-                            config.seed,
-                            config.population,
-                            generations,
-                            config.episodes_per_generation,
-                            config.champion_episodes,
-                            repr(float(online)),
-                            repr(float(champion)),
-                            f"{wall:.3f}",
-                            commit,
-                            config.folder_name,
-                        ]
-                    )
+                for config in m.configs:
+                    writer.writerow(_runs_csv_row(rows[config], m.label, config))
 
 
-def _json(params: tuple[tuple[str, object], ...]) -> str:
-    return json.dumps(dict(params), sort_keys=True, separators=(",", ":"))
+def _runs_csv_row(row: dict[str, Any], label: str, config: RunConfig) -> list[Any]:
+    """The columns of ``runs.csv`` (:data:`RUNS_CSV_COLUMNS`) from a runs-table row."""
+    champion = row["champion_mean_return"]
+    return [
+        row["domain"],
+        label,
+        row["searcher"],
+        _json(row["searcher_params"]),
+        row["allocator"],
+        _json(row["allocator_params"]),
+        row["prior"] or "",
+        row["episode_workers"],
+        row["seed"],
+        row["population"],
+        # Made: the summary's (which the row takes over the configuration's); a run
+        # written before budgets existed made all its configuration allowed.
+        config.max_generations if row["generations"] is None else row["generations"],
+        row["episodes_per_generation"],
+        row["champion_episodes"],
+        repr(float(row["online_mean_return"])),
+        repr(float("nan") if champion is None else float(champion)),
+        f"{row.get('wall_seconds', float('nan')):.3f}",
+        str(row.get("code_commit", "unknown")),
+        config.folder_name,
+    ]
+
+
+def _json(params: dict[str, Any]) -> str:
+    return json.dumps(params, sort_keys=True, separators=(",", ":"))
 
 
 def _shown(results: Path) -> str:
