@@ -35,6 +35,9 @@ plugins:
         python:
           paths: [.]
           options:
+            # The docstrings' Sphinx roles as checked links (docs/site/crossrefs.py).
+            extensions:
+              - docs/site/crossrefs.py:SphinxRoles
             docstring_style: google
             # The docstrings group related arguments ("mean_loc, mean_scale: ...") and
             # number returned values; griffe renders them, these stop it warning that

@@ -49,6 +49,9 @@ def test_the_site_builds_strictly_with_a_page_for_every_public_module(tmp_path):
         assert page.is_file(), module
     testing = (tmp_path / "site" / "api" / "evalloc" / "testing.html").read_text()
     assert "check_allocator" in testing  # rendered from the docstrings
+    runtime = (tmp_path / "site" / "api" / "evalloc" / "runtime.html").read_text()
+    # A docstring's :class:`GenerationRunner` is a link to the page that documents it.
+    assert 'href="runtime/compiled.html#evalloc.runtime.compiled.GenerationRunner"' in runtime
     home = (tmp_path / "site" / "index.html").read_text()
     assert "Testing your own allocator" in home and 'href="design.html"' in home
 
@@ -62,3 +65,26 @@ def test_a_broken_link_fails_the_build(tmp_path):
     out = _build(config, tmp_path / "site")
     assert out.returncode != 0
     assert "design.md" in out.stderr
+
+
+def test_a_stale_reference_in_a_docstring_fails_the_build(tmp_path):
+    """docs/site/crossrefs.py resolves every Sphinx role of the package's docstrings."""
+    package = tmp_path / "evalloc"
+    package.mkdir()
+    (package / "__init__.py").write_text(
+        '"""A package.\n\nSee :func:`~evalloc.helper` and :func:`renamed_long_ago`."""\n\n\n'
+        'def helper():\n    """Help."""\n'
+    )
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "docs" / "index.md").write_text("# API\n\n::: evalloc\n")
+    site_config = ROOT / "docs" / "site" / "crossrefs.py"
+    config = tmp_path / "mkdocs.yml"
+    config.write_text(
+        "site_name: t\nstrict: true\nplugins:\n  - mkdocstrings:\n      handlers:\n"
+        "        python:\n          paths: [.]\n          options:\n"
+        f"            extensions: ['{site_config}:SphinxRoles']\n"
+    )
+    out = _build(config, tmp_path / "site")
+    assert out.returncode != 0
+    assert "renamed_long_ago" in out.stderr and "stale reference" in out.stderr
+    assert "helper'" not in out.stderr  # the one that exists passed

@@ -171,6 +171,8 @@ class AntitheticSearcher(Searcher):
     optimizer: torch.optim.Optimizer
     population: int  # K, even
     rng: np.random.Generator  # the only source of randomness
+    utility: np.ndarray  # (K,) the last tell's centered ranks, in [-0.5, 0.5]
+    gradient: np.ndarray  # (d,) what _step set from them, ascended by the optimizer
 
     def _check_population(self, population: Any) -> int:
         population = checks.integer(population, "population", low=2, why=self.pairs)
