@@ -31,7 +31,7 @@ FLOORS = {
     "evalloc.bandits": 4,
     "evalloc.experiments": 5,
     "evalloc.testing": 5,
-    "evalloc.cli": 6,
+    "evalloc.cli": 6,  # the package: parser, configs, commands, shell
     "evalloc": 6,  # the package's __init__ registers the domains on import
 }
 INDEPENDENT_FAMILIES = ("evalloc.allocators", "evalloc.searchers", "evalloc.domains")
