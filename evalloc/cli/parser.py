@@ -224,8 +224,6 @@ def build_parser() -> argparse.ArgumentParser:
     """The ``evalloc`` argument parser."""
     from evalloc import __version__
 
-    REDUCED = paper.REDUCED
-
     parser = argparse.ArgumentParser(
         prog="evalloc",
         description="On-line evaluation allocation for noisy policy search "
@@ -234,7 +232,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"evalloc {__version__}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    _add_run(commands)
+    _add_grid(commands)
+    _add_report(commands)
+    _add_reproduce(commands)
+    _add_warm_up(commands)
+    return parser
 
+
+def _add_run(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """``evalloc run``: one configuration into one folder."""
     run = commands.add_parser(
         "run",
         help="run one configuration and write its results folder",
@@ -294,6 +301,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
 
+
+def _add_grid(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """``evalloc grid``: a grid of configurations, resumable."""
     grid = commands.add_parser(
         "grid",
         help="run a grid of configurations (resumable)",
@@ -356,6 +366,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_execution(grid)
 
+
+def _add_report(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """``evalloc report``: the report of a results folder."""
     report = commands.add_parser(
         "report",
         help="figures, tables and t-tests from a results folder",
@@ -369,6 +382,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", type=folder_path, default=None, help="the report folder (default RESULTS/report)"
     )
 
+
+def _add_reproduce(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """``evalloc reproduce``: the paper's experiment, reduced or --full."""
+    REDUCED = paper.REDUCED
     reproduce = commands.add_parser(
         "reproduce",
         help="run the paper's experiment and write its report",
@@ -415,6 +432,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_execution(reproduce)
 
+
+def _add_warm_up(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """``evalloc warm-up``: compile the numba kernels now."""
     commands.add_parser(
         "warm-up",
         help="compile the numba kernels now, so that no run pays for it",
@@ -424,4 +444,3 @@ def build_parser() -> argparse.ArgumentParser:
         "several seconds of CPU compiling; later ones load the kernels in a fraction of "
         "that. Prints the CPU seconds per part.",
     )
-    return parser
