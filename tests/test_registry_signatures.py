@@ -1,5 +1,6 @@
 """Every registered allocator and searcher shows its parameters to ``inspect``,
-``help()`` and notebooks, and refuses a bad argument with one clear line."""
+``help()`` and notebooks, and refuses a bad argument with one clear line (prior hooks
+too, in the same words)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,8 @@ import inspect
 import pytest
 
 from evalloc.allocators import ALLOCATORS, allocator_params, make_allocator
+from evalloc.core import checks
+from evalloc.priors import PRIORS, make_prior
 from evalloc.searchers import SEARCHERS, searcher_params
 
 HIDDEN = (inspect.Parameter.VAR_POSITIONAL, inspect.Parameter.VAR_KEYWORD)
@@ -62,3 +65,17 @@ def _help_text(obj: object) -> str:
     import pydoc
 
     return pydoc.render_doc(obj, renderer=pydoc.plaintext)
+
+
+@pytest.mark.parametrize("name", sorted(PRIORS))
+def test_a_bad_argument_to_a_prior_hook_is_worded_as_for_allocators_and_searchers(name):
+    """One wording (core.checks.keyword_problem) for every registry, priors included."""
+    with pytest.raises(ValueError) as refused:
+        make_prior(name, bogus=1)
+    allowed = {
+        key: p for key, p in inspect.signature(PRIORS[name]).parameters.items() if key != "self"
+    }
+    assert str(refused.value) == (
+        f"prior {name!r} has no parameter bogus; allowed: {checks.parameter_list(allowed)}"
+    )
+    assert "inflate=1.0" in str(refused.value)  # the defaults are listed

@@ -94,22 +94,8 @@ class KnowledgeGradient(PriorAwareAllocator):
 
     def _choose_after_warm_up(self, rng: np.random.Generator) -> int:
         s = self._stats
-        center, inv_scale, prior_mean, precision, sigma = self._scaled(s.shared_std())
-        return int(
-            _kg_argmax(
-                s.mean,
-                s.count,
-                s.pending,
-                center,
-                inv_scale,
-                prior_mean,
-                precision,
-                sigma,
-                float(max(s.budget - s.spent - s.n_pending - 1, 0)),
-                self._mu,
-                self._n,
-            )
-        )
+        horizon = float(max(s.budget - s.spent - s.n_pending - 1, 0))
+        return int(_kg_argmax(*self._index_inputs(), horizon, self._mu, self._n))
 
     def indices(self) -> np.ndarray:
         """``mu_i + H nu_i`` in plain numpy (scipy's normal), the readable reference.
@@ -122,10 +108,8 @@ class KnowledgeGradient(PriorAwareAllocator):
         from scipy.stats import norm
 
         s = self.stats
-        sigma = s.shared_std()
-        n0, mu, eligible = self._shrunk_means(sigma)
+        sigma, n, mu, eligible = self._posterior()
         with np.errstate(divide="ignore", invalid="ignore"):
-            n = n0 + s.count + s.pending
             st = sigma / np.sqrt(n * (n + 1.0))
         mu = np.where(eligible, mu, -np.inf)
         order = np.argsort(-mu, kind="stable")

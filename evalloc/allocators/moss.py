@@ -103,22 +103,7 @@ class MOSS(PriorAwareAllocator):
         return self._state
 
     def _choose_after_warm_up(self, rng: np.random.Generator) -> int:
-        s = self._stats
-        center, inv_scale, prior_mean, precision, sigma = self._scaled(s.shared_std())
-        return int(
-            _moss_argmax(
-                s.mean,
-                s.count,
-                s.pending,
-                center,
-                inv_scale,
-                prior_mean,
-                precision,
-                sigma,
-                self.c,
-                float(s.budget),
-            )
-        )
+        return int(_moss_argmax(*self._index_inputs(), self.c, float(self._stats.budget)))
 
     def indices(self) -> np.ndarray:
         """The index of Eq. 9.1 in plain numpy, the readable reference for the kernel.
@@ -127,10 +112,8 @@ class MOSS(PriorAwareAllocator):
             (K,) float64; -inf for candidates with neither a return nor a prior.
         """
         s = self.stats
-        sigma = s.shared_std()
-        n0, mu, eligible = self._shrunk_means(sigma)
+        sigma, n, mu, eligible = self._posterior()
         with np.errstate(divide="ignore", invalid="ignore"):
-            n = n0 + s.count + s.pending
             bonus = sigma * np.sqrt(
                 self.c * np.maximum(0.0, np.log(s.budget / (s.n_candidates * n))) / n
             )  # Eq. (9.1)
@@ -210,23 +193,8 @@ class AdaUCB(MOSS):
         return self._ada_state
 
     def _choose_after_warm_up(self, rng: np.random.Generator) -> int:
-        s = self._stats
-        center, inv_scale, prior_mean, precision, sigma = self._scaled(s.shared_std())
-        return int(
-            _ada_argmax(
-                s.mean,
-                s.count,
-                s.pending,
-                center,
-                inv_scale,
-                prior_mean,
-                precision,
-                sigma,
-                self.c,
-                float(s.budget),
-                self._n,
-            )
-        )
+        budget = float(self._stats.budget)
+        return int(_ada_argmax(*self._index_inputs(), self.c, budget, self._n))
 
     def indices(self) -> np.ndarray:
         """The Ada-UCB index in plain numpy (O(K^2)), the readable reference.
@@ -235,9 +203,7 @@ class AdaUCB(MOSS):
             (K,) float64; -inf for candidates with neither a return nor a prior.
         """
         s = self.stats
-        sigma = s.shared_std()
-        n0, mu, eligible = self._shrunk_means(sigma)
-        n = np.where(eligible, n0 + s.count + s.pending, 0.0)
+        sigma, n, mu, eligible = self._posterior()
         h = ada_confidence_reference(n)
         with np.errstate(divide="ignore", invalid="ignore"):
             bonus = sigma * np.sqrt(self.c * np.maximum(0.0, np.log(s.budget / h)) / n)

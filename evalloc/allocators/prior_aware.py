@@ -85,7 +85,7 @@ def shrunk_mean(n0: float, prior_mean: float, n: float, x: float) -> float:
     """The posterior mean of a candidate with mean ``x`` of ``n`` episodes and a prior
     mean worth ``n0`` pseudo-episodes: ``(n0 m + n xbar) / (n0 + n)`` (the conjugate
     normal update; Murphy 2007, Eq. 86, ``kappa_0 = n0``). The one copy the compiled
-    index rules share; :meth:`PriorAwareAllocator._shrunk_means` is its numpy form."""
+    index rules share; :meth:`PriorAwareAllocator._posterior` is its numpy form."""
     return (n0 * prior_mean + n * x) / (n0 + n)
 
 
@@ -192,6 +192,15 @@ class PriorAwareAllocator(WarmUpAllocator):
             precision = np.minimum(precision, cap)
         return center, inv_scale, prior_mean, precision, sigma_s
 
+    def _index_inputs(
+        self,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float, np.ndarray, np.ndarray, float]:
+        """The arguments every compiled index rule (MOSS, Ada-UCB, the knowledge
+        gradient) begins with: the statistics' ``mean, count, pending`` and
+        :meth:`_scaled` at the generation's noise scale."""
+        s = self._stats
+        return (s.mean, s.count, s.pending, *self._scaled(s.shared_std()))
+
     def _units(self, sigma: float) -> tuple[float, float]:
         """``(center, inv_scale)``: ``(0, 1)`` while returns and priors are within
         ``WIDE`` and the noise ``sigma`` is not below ``1 / WIDE``; otherwise the
@@ -213,20 +222,24 @@ class PriorAwareAllocator(WarmUpAllocator):
         scale = max(scale, sys.float_info.min)
         return 0.5 * low + 0.5 * high, 1.0 / scale
 
-    def _shrunk_means(self, sigma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _posterior(self) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
         """The plain-numpy posterior the index rules' references share.
 
         Returns:
-            ``n0``, (K,) the prior's worth in episodes of noise std ``sigma``; ``mu``,
-            (K,) the means shrunk toward the prior (NaN where neither exists); and
-            ``eligible``, (K,) bool, candidates with a return or a prior.
+            ``sigma``, the generation's noise scale (``RunningStats.shared_std``);
+            ``n``, (K,) effective counts (prior pseudo-episodes of noise std ``sigma``,
+            episodes and pending picks; 0 where ineligible); ``mu``, (K,) the means
+            shrunk toward the prior (NaN where neither exists); and ``eligible``, (K,)
+            bool, candidates with a return or a prior.
         """
-        s = self._stats
+        s = self.stats
+        sigma = s.shared_std()
         s2 = sigma * sigma  # (inf rather than OverflowError for extreme returns)
         n0 = self._precision(s2) * s2
         with np.errstate(divide="ignore", invalid="ignore"):
             mu = (n0 * self._prior_mean + s.count * s.mean) / (n0 + s.count)
-        return n0, mu, (s.count > 0) | (n0 > 0)
+        eligible = (s.count > 0) | (n0 > 0)
+        return sigma, np.where(eligible, n0 + s.count + s.pending, 0.0), mu, eligible
 
 
 @numba.njit(cache=True, inline="always")

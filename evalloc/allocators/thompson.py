@@ -226,9 +226,7 @@ class ThompsonSampling(PriorAwareAllocator):
         k = s.n_candidates
         if self.clip is None:
             return np.full(k, np.inf)
-        sigma = s.shared_std()
-        n0, mu, eligible = self._shrunk_means(sigma)
-        n = np.where(eligible, n0 + s.count + s.pending, 0.0)
+        sigma, n, mu, eligible = self._posterior()
         h = k * n if self.clip == "moss" else ada_confidence_reference(n)
         with np.errstate(divide="ignore", invalid="ignore"):
             width = np.sqrt(self.clip_c * np.maximum(0.0, np.log(s.budget / h)) / n)

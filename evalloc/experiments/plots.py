@@ -82,12 +82,7 @@ def plot_curves(
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right" if which == "moving" else "lower left", fontsize=8)
     ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 4))
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def paired_differences(method: MethodRuns, reference: MethodRuns) -> tuple[list[int], Any]:
@@ -173,9 +168,14 @@ def plot_paired_differences(methods: list[MethodRuns], reference: MethodRuns, pa
     fig.supylabel(f"cumulative reward minus {display_name(reference)}'s", fontsize=8)
     caption = paired_difference_caption(methods, reference)
     fig.suptitle("\n".join(textwrap.wrap(caption, 95)), fontsize=8)
+    return _save(fig, path)
+
+
+def _save(fig: Any, path: Path) -> Path:
+    """Lay ``fig`` out, write it to ``path`` (making its folder) and close it."""
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
-    plt.close(fig)
+    _pyplot().close(fig)
     return path

@@ -41,16 +41,7 @@ class Network:
     outputs: np.ndarray  # (n_outputs,), int64: output nodes in action order
 
     def __post_init__(self) -> None:
-        checked = checked_arrays(
-            self.n_inputs,
-            self.order,
-            self.conn_ptr,
-            self.sources,
-            self.weights,
-            self.bias,
-            self.activation,
-            self.outputs,
-        )
+        checked = checked_arrays(self.n_inputs, *self.arrays())
         for name, value in zip(_FIELDS, checked, strict=True):
             object.__setattr__(self, name, value)
 

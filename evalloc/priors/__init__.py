@@ -23,6 +23,7 @@ from __future__ import annotations
 import inspect
 from typing import Any
 
+from evalloc.core import checks
 from evalloc.core.kernels import KERNELS, check_psd, euclidean_distances, kernel_correlation
 from evalloc.core.records import CorrelatedPrior, Prior
 from evalloc.priors.calibration import PriorCalibration, estimate_noise_var, pooled_noise_var
@@ -42,21 +43,17 @@ def make_prior(name: str, **params: Any) -> Any:
     if name not in PRIORS:
         raise ValueError(f"unknown prior {name!r}; known: {', '.join(PRIORS)}")
     hook = PRIORS[name]
-    accepted = [
-        p.name
-        for p in inspect.signature(hook).parameters.values()
+    accepted = {
+        key: p
+        for key, p in inspect.signature(hook).parameters.items()
         if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)
-    ]
-    unknown = sorted(set(params) - set(accepted))
-    if unknown:
-        raise ValueError(
-            f"prior {name!r} has no parameter {', '.join(unknown)}; "
-            f"allowed: {', '.join(accepted) or 'none'}"
-        )
+    }
+    checks.keywords(f"prior {name!r}", params, accepted)
     try:
         return hook(**params)
     except TypeError as err:
-        raise ValueError(f"prior {name!r}: {err}; allowed: {', '.join(accepted)}") from None
+        allowed = checks.parameter_list(accepted)
+        raise ValueError(f"prior {name!r}: {err}; allowed: {allowed}") from None
 
 
 __all__ = [

@@ -153,6 +153,12 @@ def _loop_repro(n: int, budget: int, seed: int, stop: int, scale: float = 1.0) -
     )
 
 
+def _first_difference(a: np.ndarray, b: np.ndarray) -> int | None:
+    """The first position at which two equally long pick sequences differ, or None."""
+    differ = np.flatnonzero(a != b)
+    return int(differ[0]) if differ.size else None
+
+
 def _is_index(i: Any, n: int) -> bool:
     integral = isinstance(i, (int, np.integer)) and not isinstance(i, (bool, np.bool_))
     return integral and 0 <= int(i) < n
@@ -223,8 +229,8 @@ def check_same_generator_same_picks(make: Callable[[], Any]) -> None:
     """Two fresh allocators given generators of the same seed make the same picks."""
     a, _ = _run(make(), N, BUDGET, seed=11)
     b, _ = _run(make(), N, BUDGET, seed=11)
-    if not np.array_equal(a, b):
-        t = int(np.flatnonzero(a != b)[0])
+    t = _first_difference(a, b)
+    if t is not None:
         raise _fail(
             f"two fresh allocators with generators of one seed picked differently at "
             f"episode {t} ({a[t]} and {b[t]}); all randomness must come from the rng "
@@ -244,8 +250,8 @@ def check_reuse_across_generations(make: Callable[[], Any]) -> None:
         + "\n# then the same allocator, and a fresh one, through "
         + "start(4, 30) with seed 2"
     )
-    if not np.array_equal(second, fresh):
-        t = int(np.flatnonzero(second != fresh)[0])
+    t = _first_difference(second, fresh)
+    if t is not None:
         raise _fail(
             f"after a first generation, start(4, 30) did not begin afresh: at episode {t} "
             f"the reused allocator picked {second[t]}, a new one {fresh[t]}; start must "
@@ -353,8 +359,8 @@ def check_select_batch_is_k_selects(make: Callable[[], Any]) -> None:
             "int64 array",
             how,
         )
-    if not np.array_equal(batch, one_by_one):
-        t = int(np.flatnonzero(batch != one_by_one)[0])
+    t = _first_difference(batch, one_by_one)
+    if t is not None:
         raise _fail(
             f"select_batch({k}) differs from {k} selects at pick {t} ({batch[t]} against "
             f"{one_by_one[t]}); a batch must be the picks of k selects with no observe "
@@ -498,12 +504,8 @@ def check_copy_and_pickle_continue_identically(make: Callable[[], Any]) -> None:
         if not np.array_equal(original[0], again[0]) or not np.array_equal(
             original[1], again[1], equal_nan=True
         ):
-            picks_differ = np.flatnonzero(original[0] != again[0])
-            where = (
-                f"pick {int(picks_differ[0])} after the copy"
-                if picks_differ.size
-                else "the final estimates"
-            )
+            t = _first_difference(original[0], again[0])
+            where = "the final estimates" if t is None else f"pick {t} after the copy"
             raise _fail(
                 f"{_name(alloc)} restored with {how} mid-generation continued differently "
                 f"from the original (first difference: {where}); a copy must carry all "
