@@ -5,7 +5,8 @@ A run as in Whiteson and Stone 2006 (section 5): NEAT, population 100, 100 gener
 of 10,000 episodes, the final champion over 1,000 further episodes. For each domain and
 each of the nine methods of docs/paper-report (the paper's four allocators, interval
 estimation with its own and its pooled deviation, MOSS, Ada-UCB, the knowledge gradient
-and Thompson sampling; ``--allocators kalman`` adds the Kalman knowledge gradient), the
+and Thompson sampling; ``--allocators kalman moderated-ie`` adds the Kalman knowledge
+gradient and interval estimation with moderated deviations), the
 script measures one run in a fresh process on one
 thread, after numba's compilation is warmed, and prints its CPU time as a ratio to
 interval estimation's (``ie-own``) in the same domain and to the ``np.argmax``
@@ -68,8 +69,11 @@ ALLOCATORS: dict[str, tuple[str, dict[str, Any]]] = {
     "kg": ("kg", {}),
     "thompson": ("thompson", {}),
     "kalman": ("kalman", {}),
+    "moderated-ie": ("moderated-ie", {}),
 }
-NINE = [m for m in ALLOCATORS if m != "kalman"]  # the methods of docs/paper-report
+NINE = [
+    m for m in ALLOCATORS if m not in ("kalman", "moderated-ie")
+]  # the methods of docs/paper-report
 REFERENCE = "ie-own"  # the method every other is compared with, per domain
 ARGMAX_CALLS = 10**6  # one per episode of a paper-length run
 PARTS = ("kernel", "allocator", "loop", "reproduction", "networks", "other")

@@ -49,17 +49,28 @@ pooled deviation and with d0 = 0 interval estimation with the own deviation
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
 
-from evalloc.allocators.base import WarmUpAllocator
+from evalloc.allocators import compiled_rule
+from evalloc.allocators.base import AFTER_WARM_UP, Prior, StatsRecord, WarmUpAllocator
 from evalloc.allocators.interval_estimation import confidence_z
 
 #: Fewest candidates with a spread (two episodes, a nonzero sample variance) for a fit
 #: of (d0, s0^2); with fewer, the generation's shared deviation serves every candidate,
 #: as in interval estimation.
 MIN_FIT = 3
+
+
+class ModeratedState(NamedTuple):
+    """The per-generation record of :class:`ModeratedIntervalEstimation`."""
+
+    stats: StatsRecord  # the generation's statistics
+    warm: np.ndarray  # (K,) int64: the warm-up order
+    cursor: np.ndarray  # (1,) int64: position in warm
+    z: float  # the bound's width in standard errors
 
 
 class ModeratedIntervalEstimation(WarmUpAllocator):
@@ -88,10 +99,18 @@ class ModeratedIntervalEstimation(WarmUpAllocator):
     """
 
     name = "moderated-ie"
+    state_type = ModeratedState
 
     def __init__(self, alpha: float = 20.0) -> None:
         super().__init__()
         self.alpha, self.z = confidence_z(alpha)  # interval estimation's own check and z
+
+    def _on_start(self, prior: Prior | None) -> None:
+        super()._on_start(prior)
+        self._state = ModeratedState(self._stats.record, self._warm, self._cursor, self.z)
+
+    def _record(self) -> ModeratedState:
+        return self._state
 
     def _choose_after_warm_up(self, rng: np.random.Generator) -> int:
         s = self._stats
@@ -285,3 +304,30 @@ def _highest_bound(
             best = i
             best_bound = bound
     return best
+
+
+@numba.njit(cache=True)
+def _choose_compiled(state: ModeratedState, rng: np.random.Generator) -> int:
+    """``_choose``: the warm-up, then the fit and the bound, the kernels ``select`` calls."""
+    stats = state.stats
+    i = compiled_rule.warm_up_pick(stats, state.warm, state.cursor)
+    if i != AFTER_WARM_UP:
+        return i
+    m2_scale = stats.totals[1]
+    d0, s0 = _fit_prior(stats.counts, stats.m2, m2_scale)
+    if d0 < 0.0:  # too few candidates with a spread: the shared deviation
+        d0 = math.inf
+        s0 = compiled_rule.shared_std(stats)
+        if s0 < 0.0:
+            return compiled_rule.ASK_SHARED_STD
+    return _highest_bound(
+        stats.mean, stats.counts, stats.pending, stats.m2, m2_scale, state.z, d0, s0
+    )
+
+
+@numba.njit(cache=True)
+def _observe_compiled(state: ModeratedState, i: int, x: float) -> None:
+    pass  # the statistics are all the rule reads
+
+
+compiled_rule.register(ModeratedState, _choose_compiled, _observe_compiled)

@@ -134,3 +134,35 @@ def test_less_regret_than_ie_pooled_on_bimodal_bandits_paired():
         diffs.append(new - old.regret)
     d = np.array(diffs)
     assert d.mean() + 3 * d.std(ddof=1) / np.sqrt(d.size) < 0, d.mean()
+
+
+@pytest.mark.parametrize(
+    "sd, finite", [(np.geomspace(1.0, 30.0, 25), True), (np.full(25, 4.0), False)]
+)
+def test_the_compiled_rule_makes_the_python_choices_where_the_fit_decides(sd, finite):
+    """The compiled pair (what the compiled generation loop runs) against select/observe
+    from a state reached with each candidate's own noise, in both fit branches (d0
+    finite, d0 infinite), bit for bit. (tests/allocators/test_compiled_rules.py covers
+    small random states, tests/runtime/test_compiled.py both domains.)"""
+    import copy
+
+    from evalloc.runtime.compiled import replay_allocation
+
+    python = ModeratedIntervalEstimation()
+    python.start(25, 3000)
+    rng, env = np.random.default_rng(0), np.random.default_rng(1)
+    for _ in range(1000):
+        i = python.select(rng)
+        noise = env.normal() if finite else (-1.0) ** python.stats.count[i]  # alike: +-1
+        python.observe(i, float(0.2 * i + sd[i] * noise))
+    assert math.isfinite(python.variance_prior()[0]) == finite
+    compiled, rng_c = copy.deepcopy(python), copy.deepcopy(rng)
+    rest = 0.2 * np.arange(2000) % 5.0 + 4.0 * env.standard_normal(2000)
+    picks = []
+    for x in rest:
+        i = python.select(rng)
+        python.observe(i, float(x))
+        picks.append(i)
+    np.testing.assert_array_equal(replay_allocation(compiled, rest, rng_c), picks)
+    np.testing.assert_array_equal(compiled.stats.m2, python.stats.m2)
+    assert compiled.variance_prior() == python.variance_prior()

@@ -36,6 +36,7 @@ ALLOCATORS = {
     "thompson": {},
     "thompson-moss": {"clip": "moss"},
     "thompson-plain": {"clip": None},
+    "moderated-ie": {},
 }
 TAU = {"mountain-car": 50.0, "scheduling": 500.0}
 
@@ -44,7 +45,9 @@ def allocator(name: str, domain_name: str) -> EvaluationAllocator:
     params = dict(ALLOCATORS[name])
     if "tau" in params:
         params["tau"] = TAU[domain_name]
-    return make_allocator(name if name in ("ada-ucb",) else name.split("-")[0], **params)
+    return make_allocator(
+        name if name in ("ada-ucb", "moderated-ie") else name.split("-")[0], **params
+    )
 
 
 def policies(domain_name: str, rng: np.random.Generator, k: int) -> list:
@@ -123,7 +126,18 @@ def test_one_generation_is_identical_to_the_python_loop(domain_name: str, name: 
 
 @pytest.mark.parametrize("domain_name", ["mountain-car", "scheduling"])
 @pytest.mark.parametrize(
-    "name", ["uniform", "egreedy", "softmax", "ie-own", "ie-pooled", "moss", "kg", "thompson"]
+    "name",
+    [
+        "uniform",
+        "egreedy",
+        "softmax",
+        "ie-own",
+        "ie-pooled",
+        "moss",
+        "kg",
+        "thompson",
+        "moderated-ie",
+    ],
 )
 def test_neat_runs_are_identical_with_and_without_the_compiled_loop(
     domain_name: str, name: str
