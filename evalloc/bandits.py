@@ -317,9 +317,19 @@ def simulate(
         return table.item(i, j)
 
     allocator.start(population.n_arms, e)
-    rewards, choices = run_episodes(
-        allocator, InlineEpisodes(pull, workers), [None] * e, rng, "the simulation"
-    )
+    compiled = None
+    if workers == 1 and np.isfinite(table[:, :e]).all():
+        # The allocator's compiled rule, when it has one: the same picks, many times
+        # faster (statistical tests need thousands of simulated generations).
+        from evalloc.runtime.compiled import table_allocation  # here: it compiles numba
+
+        compiled = table_allocation(allocator, table, e, rng)
+    if compiled is not None:
+        rewards, choices = compiled
+    else:
+        rewards, choices = run_episodes(
+            allocator, InlineEpisodes(pull, workers), [None] * e, rng, "the simulation"
+        )
     best = population.best_arm
     return SimulationResult(
         true_means=population.means,

@@ -3,7 +3,14 @@
 import numpy as np
 import pytest
 
-from evalloc.allocators import EvaluationAllocator, IntervalEstimation, Softmax, Uniform
+from evalloc.allocators import (
+    ALLOCATORS,
+    EvaluationAllocator,
+    IntervalEstimation,
+    Softmax,
+    Uniform,
+    make_allocator,
+)
 from evalloc.bandits import (
     FAMILIES,
     Population,
@@ -153,3 +160,54 @@ def test_bad_family_parameters():
         bimodal(rng, n_arms=0)
     with pytest.raises(ValueError, match="rewards has 2 rows"):
         Population("x", np.zeros(3), np.ones(3), np.zeros((2, 5)))
+
+
+def _make(name):
+    return make_allocator(name, **({"tau": 1.0} if name == "softmax" else {}))
+
+
+def _python_simulation(allocator, population, rng, e):
+    """simulate's reference: select/observe in Python, the j-th pull of arm i fixed."""
+    allocator.start(population.n_arms, e)
+    pulls = np.zeros(population.n_arms, dtype=np.int64)
+    choices, rewards = [], []
+    for _ in range(e):
+        i = allocator.select(rng)
+        x = float(population.rewards[i, pulls[i]])
+        pulls[i] += 1
+        allocator.observe(i, x)
+        choices.append(i)
+        rewards.append(x)
+    return np.array(choices), np.array(rewards), allocator.estimates()
+
+
+@pytest.mark.parametrize("name", sorted(ALLOCATORS))
+@pytest.mark.parametrize("family", sorted(FAMILIES))
+def test_simulate_runs_the_compiled_rule_with_the_python_loops_picks(name, family):
+    """simulate takes an allocator's compiled rule when it has one: the same choices,
+    returns, estimates and random stream as select/observe in Python."""
+    population = FAMILIES[family](np.random.default_rng(7), n_arms=12, budget=300)
+    fast_rng, slow_rng = np.random.default_rng(11), np.random.default_rng(11)
+    result = simulate(_make(name), population, fast_rng, budget=250)
+    choices, rewards, estimates = _python_simulation(_make(name), population, slow_rng, 250)
+    np.testing.assert_array_equal(result.choices, choices)
+    np.testing.assert_array_equal(result.rewards, rewards)
+    np.testing.assert_array_equal(result.estimates.mean, estimates.mean)
+    np.testing.assert_array_equal(result.estimates.count, estimates.count)
+    assert fast_rng.bit_generator.state == slow_rng.bit_generator.state
+
+
+def test_simulate_on_returns_beyond_the_compiled_range_and_on_a_nan_return():
+    """Returns of 1e300 leave the compiled rule for Python mid-generation (same picks);
+    a NaN in the table is refused as the Python loop refuses it."""
+    population = FAMILIES["gaussian"](np.random.default_rng(3), n_arms=5, budget=60)
+    huge = Population("huge", population.means * 1e298, population.stds * 1e298,
+                      population.rewards * 1e298)  # fmt: skip
+    result = simulate(make_allocator("kg"), huge, np.random.default_rng(1))
+    choices, _, _ = _python_simulation(make_allocator("kg"), huge, np.random.default_rng(1), 60)
+    np.testing.assert_array_equal(result.choices, choices)
+    table = population.rewards.copy()
+    table[2, 0] = np.nan
+    broken = Population("broken", population.means, population.stds, table)
+    with pytest.raises(ValueError, match=r"NaN|finite"):
+        simulate(make_allocator("ie"), broken, np.random.default_rng(1))

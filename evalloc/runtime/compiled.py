@@ -212,6 +212,39 @@ def replay_allocation(
     return choices
 
 
+def table_allocation(
+    allocator: EvaluationAllocator, rewards: np.ndarray, e: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """``e`` episodes of a started allocator on a reward table, in compiled code: the j-th
+    pull of arm i returns ``rewards[i, j]`` (a bandit simulation,
+    :func:`evalloc.bandits.simulate`). The same choices, returns, allocator state and
+    random stream as ``select``/``observe`` in Python (the rule's own compiled pair),
+    many times faster.
+
+    Returns:
+        ``(returns, choices)``, float64 and int32 of shape (e,), or None when the
+        allocator has no compiled rule (its caller then runs the Python loop).
+    """
+    rewards = np.ascontiguousarray(rewards, dtype=np.float64)
+    state = _record(allocator, rewards.shape[0], e)
+    if state is None:
+        return None
+    returns = np.empty(e)
+    choices = np.empty(e, dtype=np.int32)
+    pulls = np.zeros(rewards.shape[0], dtype=np.int64)
+
+    def call(first: int) -> tuple[int, int]:
+        return _table_generation(rewards, pulls, state, rng, first, returns, choices)
+
+    done = _run_rule(allocator, state, call)
+    for j in range(done, e):  # beyond the compiled rule's range
+        choices[j] = i = allocator.select(rng)
+        returns[j] = float(rewards[i, pulls[i]])
+        pulls[i] += 1
+        allocator.observe(i, float(returns[j]))
+    return returns, choices
+
+
 def _record(allocator: EvaluationAllocator, n_candidates: int, n_episodes: int) -> Any:
     """The allocator's compiled record if a compiled loop may spend ``n_episodes`` of
     it for ``n_candidates`` policies, else None."""
@@ -367,3 +400,17 @@ def _mountain_car_replay(nets, starts, choices, two_at_a_time, returns):
         return
     for j in range(starts.shape[0]):
         returns[j] = _drive(starts[j], arrays, tables, scratch, choices[j])
+
+
+@numba.njit(cache=True)
+def _table_generation(rewards, pulls, state, rng, first, returns, choices):
+    """Episodes ``first ..`` of a bandit simulation: arm i's next pull is
+    ``rewards[i, pulls[i]]``; returns (episodes done, outcome)."""
+    for j in range(first, returns.shape[0]):
+        i = compiled_rule.choose(state, rng)
+        if i < 0:
+            return j, i
+        ret = rewards[i, pulls[i]]
+        pulls[i] += 1
+        _spend(state, i, ret, j, returns, choices)
+    return returns.shape[0], DONE

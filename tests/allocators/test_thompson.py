@@ -167,6 +167,10 @@ def _family_rewards(family: str, seeds: range, make_alloc, prior_error: float | 
     return np.array(out)
 
 
+def _pooled_ie():
+    return IntervalEstimation(std_estimate="pooled")
+
+
 @pytest.mark.slow
 def test_beats_interval_estimation_on_at_least_two_families():
     """The acceptance claim, paired on common random numbers, one setting throughout
@@ -179,8 +183,13 @@ def test_beats_interval_estimation_on_at_least_two_families():
     seeds = range(1000, 1300)
     significant = []
     for family in FAMILIES:
-        ts = _family_rewards(family, seeds, ThompsonSampling)
-        ie = _family_rewards(family, seeds, lambda: IntervalEstimation(std_estimate="pooled"))
+        ts, ie = [], []
+        for s in seeds:  # each population drawn once, for both (drawing is a third of the cost)
+            pop = FAMILIES[family](np.random.default_rng(s))
+            for out, make in ((ts, ThompsonSampling), (ie, _pooled_ie)):
+                rng = np.random.default_rng(4000 + s)  # the benchmark's allocator seeds
+                out.append(simulate(make(), pop, rng).total_reward)
+        ts, ie = np.array(ts), np.array(ie)
         p = stats.ttest_rel(ts, ie).pvalue
         significant.append(bool((ts - ie).mean() > 0 and p < 0.05))
     assert sum(significant) >= 2, significant
