@@ -2,21 +2,20 @@
 earlier attempt finished.
 
 ``run_grid`` validates every configuration first (unknown names, rejected parameters
-and sizes that cannot work fail before anything runs), checks that the results folder
-can be written and is new, empty or evalloc's, takes the folder's lock, keeps every run
-whose folder verifies (:func:`~evalloc.experiments.storage.verify_run`), refuses to
-redo a run whose folder holds anything evalloc did not write, and executes the rest on
-the chosen backend, writing each result atomically as it arrives. Killed at
-any point and started again with the same grid, it redoes only the runs that had not
-been written, and ends with the same files as an uninterrupted grid.
+and sizes that cannot work fail before anything runs), then works through a
+:class:`~evalloc.experiments.storage.RunStore` over the results folder: locked (the
+folder checked once: writable, new, empty or evalloc's), every run looked up once
+(kept when its folder verifies; refused, naming the file, when its folder holds
+anything evalloc did not write; else done), and each result written atomically as it
+arrives. Killed at any point and started again with the same grid, it redoes only the
+runs that had not been written, and ends with the same files as an uninterrupted grid.
 
 ``run_one`` does the same for a single run written into a folder of its own
-(``evalloc run --out DIR``), under a lock on that folder.
+(``evalloc run --out DIR``), through a store over that folder.
 """
 
 from __future__ import annotations
 
-import os
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -27,24 +26,7 @@ from evalloc.experiments.config import RunConfig
 from evalloc.experiments.execute import validate_configs
 from evalloc.experiments.progress import Progress
 from evalloc.experiments.provenance import code_commit
-from evalloc.experiments.storage import (
-    GRID_FILE,
-    GRID_FORMAT,
-    CorruptRunError,
-    StoredRun,
-    check_free_space,
-    check_results_folder,
-    check_run_folder,
-    check_writable,
-    locked_results,
-    locked_run,
-    remove_staging_debris,
-    run_bytes,
-    run_folder_lock,
-    verify_run,
-    write_json_atomic,
-    write_run,
-)
+from evalloc.experiments.storage import RunStore, StoredRun
 
 
 @dataclass(frozen=True)
@@ -98,39 +80,27 @@ def run_grid(
     validate_configs(configs)
     backend = backend if backend is not None else SerialBackend()
     progress = progress if progress is not None else Progress()
-    results = Path(results)
-    check_results_folder(results)  # before the lock creates anything, or the probe writes
-    check_writable(results)
-    with locked_results(results):
+    store = RunStore.for_grid(results)
+    with store.locked():
         stored: dict[RunConfig, StoredRun] = {}
         todo: list[RunConfig] = []
         redo: dict[RunConfig, str] = {}
         for config in configs:
-            folder = results / config.folder_name
-            with run_folder_lock(folder):  # an `evalloc run` writing it stops the grid here
-                kept, reason = _finished_or_redo(folder, config)
-            if kept is not None:
-                stored[config] = kept
+            found = store.find(config)
+            if found.run is not None:
+                stored[config] = found.run
                 continue
-            if reason is not None:
-                redo[config] = reason
+            if found.redo is not None:
+                redo[config] = found.redo
             todo.append(config)
-        check_free_space(
-            results, sum(run_bytes(c) for c in todo), f"the grid's {len(todo)} unfinished runs"
-        )
-        write_json_atomic(
-            results / GRID_FILE,
-            {"format": GRID_FORMAT, "runs": [c.to_dict() for c in configs]},
-        )
+        store.check_space(todo, f"the grid's {len(todo)} unfinished runs")
+        store.record_grid(configs)
         for config, reason in redo.items():
             progress.note(f"redoing {config.folder_name}: {reason}")
         progress.start(len(todo), len(stored))
         try:
             for result in backend.execute(todo, progress):
-                folder = results / result.config.folder_name
-                with run_folder_lock(folder):
-                    run = write_run(result, folder)
-                stored[result.config] = run
+                stored[result.config] = store.write(result)
                 progress.run_finished(result.config.folder_name, result.wall_seconds)
         finally:
             progress.close()
@@ -189,55 +159,19 @@ def run_one(
     backend = backend if backend is not None else SerialBackend()
     progress = progress if progress is not None else Progress()
     folder = Path(folder)
-    if os.path.islink(folder):
-        check_run_folder(folder)  # refuses the link before the probe could write through it
-    check_writable(folder)
-    with locked_run(folder):
-        kept, reason = _finished_or_redo(folder, config, force=force)
-        if kept is not None:
-            return RunOutcome(run=kept, reused=True, redone=None)
-        check_free_space(folder, run_bytes(config), "the run")
-        if reason is not None:
-            progress.note(f"redoing {folder}: {reason}")
+    store = RunStore.for_one_run(folder)
+    with store.locked():
+        found = store.find(config, force=force)
+        if found.run is not None:
+            return RunOutcome(run=found.run, reused=True, redone=None)
+        store.check_space([config], "the run")
+        if found.redo is not None:
+            progress.note(f"redoing {folder}: {found.redo}")
         progress.start(1, 0)
         try:
             (result,) = list(backend.execute([config], progress))
-            run = write_run(result, folder)
+            run = store.write(result)
             progress.run_finished(config.folder_name, result.wall_seconds)
         finally:
             progress.close()
-    return RunOutcome(run=run, reused=False, redone=reason)
-
-
-def _finished_or_redo(
-    folder: Path, config: RunConfig, force: bool = True
-) -> tuple[StoredRun | None, str | None]:
-    """The finished run of ``config`` in ``folder``, or why the folder must be (re)done.
-
-    Returns:
-        ``(run, None)`` for a finished run of ``config``; ``(None, reason)`` for a
-        folder to redo (unfinished, damaged); ``(None, None)`` for a new or empty one.
-
-    Raises:
-        ValueError: (without ``force``) for a finished run of another configuration.
-        NotOwnedError: for a folder holding anything evalloc did not write.
-    """
-    # One verification (it reads and checksums every file): a finished run of another
-    # configuration is told from an unfinished or damaged one by its config afterwards.
-    try:
-        found = verify_run(folder)
-    except CorruptRunError as err:
-        reason = str(err)  # unfinished or damaged: redo it
-    else:
-        if found.config == config:
-            remove_staging_debris(folder)  # a writer stopped after its summary landed
-            return found, None
-        if not force:
-            raise ValueError(
-                f"{folder} holds a finished run of another configuration; use --force to replace it"
-            )
-        reason = f"{folder}: holds {found.config}, expected {config}"
-    check_run_folder(folder)  # refuses, naming the file, what is not evalloc's
-    if not folder.exists() or not any(folder.iterdir()):
-        return None, None
-    return None, reason
+    return RunOutcome(run=run, reused=False, redone=found.redo)

@@ -184,6 +184,14 @@ def test_find_runs_skips_temporary_folders(tmp_path):
     assert [r.folder.name for r in runs] == ["good"] and rejected == []
 
 
+def test_find_runs_reads_a_trash_folder_like_any_other(tmp_path):
+    # No evalloc ever wrote `.trash-*` folders (the whole-folder replacement that did
+    # never shipped), so such a folder is the user's, searched like any other.
+    write_run(fake_result(), tmp_path / ".trash-old" / "run")
+    runs, rejected = find_runs(tmp_path)
+    assert [r.folder for r in runs] == [tmp_path / ".trash-old" / "run"] and rejected == []
+
+
 def test_lock_clears_evalloc_debris_and_refuses_files_and_a_second_writer(tmp_path):
     with locked_results(tmp_path):  # an empty folder becomes a results folder
         pass

@@ -16,7 +16,8 @@ from reliability_helpers import (
     without_module,
 )
 
-import evalloc.experiments.storage as storage
+import evalloc.experiments.storage.crash_safe as crash_safe
+import evalloc.experiments.storage.writing as writing
 
 
 @pytest.mark.parametrize(
@@ -29,7 +30,8 @@ def test_a_file_system_error_while_writing_is_one_line(
     def fail(path, data):
         raise OSError(code, os.strerror(code), str(path))
 
-    monkeypatch.setattr(storage, "_write_synced", fail)
+    for module in (crash_safe, writing):  # grid.json's writer and the run's
+        monkeypatch.setattr(module, "write_synced", fail)
     args = [*RUN] if command == "run" else [*GRID]
     status, _, err = cli([*args, "--out", tmp_path / "out"], capsys)
     assert_one_line_error(status, err, os.strerror(code), str(tmp_path / "out"))

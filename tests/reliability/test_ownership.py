@@ -248,11 +248,9 @@ def kill_in_process(monkeypatch, out: Path, k: int) -> None:
         step(path)
         return real_rmdir(path, *args, **kwargs)
 
-    import evalloc.experiments.storage as storage
-
     monkeypatch.setattr(os, "replace", replace)
     monkeypatch.setattr(os, "rmdir", rmdir)
-    monkeypatch.setattr(storage.shutil, "rmtree", lambda *a, **kw: None)
+    monkeypatch.setattr(shutil, "rmtree", lambda *a, **kw: None)
 
 
 def as_if_its_writer_died(out: Path) -> None:
