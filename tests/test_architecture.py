@@ -112,3 +112,36 @@ def test_the_check_sees_an_upward_import(tmp_path):
     imported = _imports(probe, "evalloc.core.checks")
     upward = [m for m in imported if FLOORS[_prefix(m)] > FLOORS[_prefix("evalloc.core.checks")]]
     assert upward == ["evalloc.experiments.grid"]
+
+
+# The rooms of experiments/storage/ in the order of docs/design.md ("One interface for
+# the runner"): each imports only rooms before it, and the runner only the package.
+STORAGE_ROOMS = (
+    "run_format",
+    "crash_safe",
+    "verify",
+    "finding",
+    "ownership",
+    "report_folder",
+    "locks",
+    "space",
+    "writing",
+    "run_store",
+)
+STORAGE = "evalloc.experiments.storage"
+
+
+def test_the_storage_rooms_import_only_rooms_before_them():
+    listed = sorted(p.stem for p in (PACKAGE / "experiments" / "storage").glob("[!_]*.py"))
+    assert listed == sorted(STORAGE_ROOMS)
+    for i, room in enumerate(STORAGE_ROOMS):
+        path = PACKAGE / "experiments" / "storage" / f"{room}.py"
+        used = {m for m in _imports(path, f"{STORAGE}.{room}") if m.startswith(STORAGE + ".")}
+        later = {f"{STORAGE}.{r}" for r in STORAGE_ROOMS[i:]}
+        assert not used & later, f"storage.{room} imports {sorted(used & later)}"
+
+
+def test_the_runner_uses_storage_through_the_package_only():
+    path = PACKAGE / "experiments" / "runner.py"
+    used = {m for m in _imports(path, "evalloc.experiments.runner") if m.startswith(STORAGE)}
+    assert used == {STORAGE}
