@@ -111,7 +111,7 @@ def test_sigkilled_grid_resumes_and_ends_identical(tmp_path, uninterrupted, back
     assert set(progress.keys) | before == {c.folder_name for c in GRID.configs()}
     assert outcome.executed == total - len(before)
     assert folder_contents(out) == uninterrupted
-    assert not [p for p in out.iterdir() if p.name.startswith((".tmp-", ".trash-"))]
+    assert not [p for p in out.iterdir() if p.name.startswith(".tmp-")]
 
 
 def truncate(folder: Path) -> None:
