@@ -1,11 +1,14 @@
 """The evalloc command: run, grid, report, reproduce; errors exit 2 without a traceback."""
 
 import argparse
+import importlib
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
+import tomllib
 
 from evalloc.cli import build_parser, main
 
@@ -242,6 +245,19 @@ def test_the_console_entry_point_exits_2_without_a_traceback(tmp_path):
         result = run_cli(*args)
         assert result.returncode == 2, (args, result.stderr)
         assert message in result.stderr and "Traceback" not in result.stderr, result.stderr
+
+
+def test_the_console_script_and_python_m_run_the_one_main(tmp_path):
+    # evalloc.cli is a package (parser, configs, commands, shell): the console script
+    # named in pyproject.toml and `python -m evalloc.cli` both reach shell.main.
+    import evalloc.cli.shell as shell
+
+    pyproject = Path(__file__).resolve().parents[1] / "pyproject.toml"
+    script = tomllib.loads(pyproject.read_text())["project"]["scripts"]["evalloc"]
+    module, _, name = script.partition(":")
+    assert getattr(importlib.import_module(module), name) is shell.main is main
+    result = run_cli("--version")
+    assert result.returncode == 0 and result.stdout.startswith("evalloc "), result.stderr
 
 
 def test_every_option_is_explained_in_help():

@@ -56,3 +56,29 @@ def test_the_presets_take_their_sizes_from_paper_py():
     assert len(paper_protocol().seeds) == paper.RUNS
     bare = RunConfig(domain="mountain-car", searcher="neat", allocator="uniform", seed=0)
     assert {k: getattr(bare, k) for k in paper.SIZES} == paper.SIZES
+
+
+@pytest.mark.parametrize(
+    "flags",
+    [
+        "--domain mountain-car --searcher neat --allocator softmax",
+        "--domain scheduling --searcher cma --allocator ie --param alpha=10 "
+        "--searcher-param sigma0=0.3 --generations 3",
+        "--domain mountain-car --allocator thompson --budget adaptive --total-episodes 400 "
+        "--episodes-per-generation 100",
+        "--domain mountain-car --allocator egreedy --prior lineage "
+        "--prior-param heritability=0.3 --episode-workers 3",
+    ],
+    ids=["defaults", "params-and-sizes", "adaptive-budget", "options"],
+)
+def test_run_and_grid_flags_build_the_same_configuration(flags):
+    # The command line becomes a configuration in one module (evalloc.cli.configs):
+    # `run` and a one-seed `grid` of the same flags give the same RunConfig.
+    from evalloc.cli import build_parser
+    from evalloc.cli.configs import grid_from_args, run_from_args
+
+    parser = build_parser()
+    run = run_from_args(parser.parse_args(["run", *flags.split(), "--seed", "0", "--out", "r"]))
+    grid = grid_from_args(parser.parse_args(["grid", *flags.split(), "--seeds", "1", "--out", "g"]))
+    (config,) = grid.configs()
+    assert run == config and run.folder_name == config.folder_name
