@@ -255,14 +255,17 @@ def masked_argmax(values: np.ndarray, mask: np.ndarray) -> int:
     """
     best = -1
     for i in range(values.shape[0]):
-        if mask[i]:
-            if (
-                best < 0
-                or values[i] > values[best]
-                or (np.isnan(values[i]) and not np.isnan(values[best]))
-            ):
-                best = i
+        if mask[i] and (best < 0 or argmax_prefers(values[i], values[best])):
+            best = i
     return best
+
+
+@numba.njit(cache=True, inline="always")
+def argmax_prefers(value: float, best: float) -> bool:
+    """``np.argmax``'s rule for a value met after the best so far: it wins if larger,
+    or if a NaN where the best is not (a tie keeps the earlier). Compiled, inlined into
+    every argmax of the kernels (:func:`masked_argmax`, :mod:`evalloc.domains.sparse_argmax`)."""
+    return value > best or (np.isnan(value) and not np.isnan(best))
 
 
 def masked_argmax_reference(values: np.ndarray, mask: np.ndarray) -> int:

@@ -60,6 +60,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from evalloc.domains.base import argmax_prefers
 from evalloc.networks import IDENTITY, SIGMOID, SIGMOID_SLOPE, activate
 
 # Plan kinds: how the outputs' argmax is taken.
@@ -257,11 +258,7 @@ def _first_argmax(values, cand, n_cand):
     best = -1
     for t in range(n_cand):
         i = cand[t]
-        if (
-            best < 0
-            or values[i] > values[best]
-            or (np.isnan(values[i]) and not np.isnan(values[best]))
-        ):
+        if best < 0 or argmax_prefers(values[i], values[best]):
             best = i
     return best
 
@@ -311,7 +308,7 @@ def _sigmoid_first_argmax(sums, cand, n_cand, tolerance, top=0.0):
         if top - s > tolerance:
             continue
         y = activate(SIGMOID, s)
-        if best < 0 or y > best_y or (np.isnan(y) and not np.isnan(best_y)):
+        if best < 0 or argmax_prefers(y, best_y):
             best = cand[t]
             best_y = y
     return best
