@@ -28,6 +28,7 @@ TINY: dict[str, str] = {  # script: the arguments of a tiny run
     "protocol_speed.py": "--generations 2 --episodes 150 --champion 10 --population 10 "
     "--allocators ie-own thompson kalman",
     "reference_policies.py": "--episodes 5 --kernel-episodes 200",
+    "scheduling_kernel.py": "--episodes 20 --repeats 1",
     "validation_overhead.py": "--generations 1",
     "warm_start.py": "--reuse-cache --domains scheduling --allocators ie kalman",
 }

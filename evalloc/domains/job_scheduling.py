@@ -27,7 +27,19 @@ from evalloc.domains.base import (
     masked_argmax,
     masked_argmax_reference,
 )
-from evalloc.domains.sparse_argmax import REFERENCE, build_plan, planned_argmax
+from evalloc.domains.sparse_argmax import (
+    REFERENCE,
+    SATURATED,
+    SIGMOID_OUTPUTS,
+    UNDECIDED,
+    approximate_argmax,
+    build_increments,
+    build_plan,
+    certified,
+    planned_argmax,
+    saturated_choice,
+    update_hidden,
+)
 from evalloc.networks import Network, forward_into
 
 N_TYPES = 4  # job types 1..4 of the paper are type indices 0..3
@@ -303,9 +315,20 @@ class ServerJobSchedulingVectorEnv(DomainVectorEnv):
 # fallback without a mask) is the first waiting job in q order, found by a cursor too.
 #
 # The policy: networks whose outputs the argmax can read from sparse sums take
-# evalloc.domains.sparse_argmax's exact shortcut; the others the full forward pass.
+# evalloc.domains.sparse_argmax's exact shortcut; the others the full forward pass. On
+# the shortcut, the outputs' dense part z = b + W x is updated only in the columns whose
+# count changed (two to four a step), hidden nodes are evaluated only when a source
+# changed, and the exact sparse sums are formed only at the steps where z's error bound
+# leaves the argmax undecided (sparse_argmax, point 4).
 
 _INPUTS = np.arange(EPISODE_STEPS + 1) / INPUT_SCALE  # network input of each count
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _plan(order, conn_ptr, sources, weights, bias, activation, outputs):
+    """A network's plan for :func:`_run_schedule`: its sparse_argmax plan and increments."""
+    plan = build_plan(N_PAIRS, order, conn_ptr, sources, weights, bias, activation, outputs)
+    return plan, build_increments(N_PAIRS, _INPUTS[-1], plan, activation)
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -372,14 +395,22 @@ def _age(q, step):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _run_schedule(start, masked, net_arrays, plan, scratch):
-    """One episode's return: ``net`` (its arrays and
-    :func:`~evalloc.domains.sparse_argmax.build_plan`) schedules the 200 job types of
-    ``start``."""
+def _run_schedule(start, masked, net_arrays, net_plan, scratch):
+    """One episode's return: ``net`` (its arrays and :func:`_plan`) schedules the 200 job
+    types of ``start``."""
     order, conn_ptr, sources, weights, bias, activation, outputs = net_arrays
     x, values, out, allowed, nonzero, every_pair, by_type, waiting, cursor, counts = scratch
+    plan, increments = net_plan
     plan_kind, hidden, w_out, b_out, tail_ptr, tail_src, tail_w, seen, hidden_value = plan
+    w_by_input, err_unit, err_base = increments
     candidates = nonzero if masked else every_pair  # outside the loop: no reference counting
+    incremental = err_base < np.inf
+    # Only inputs feed the outputs (linear policies, NEAT's first genomes): the step
+    # reads the argmax off z alone, building the sparse inputs only when undecided.
+    lean = incremental and hidden.shape[0] == 0 and tail_ptr[-1] == 0
+    z = b_out.copy()  # b + W x over the dense rows, for the counts in `counted`
+    counted = np.zeros(N_PAIRS, dtype=np.int64)
+    err = err_base  # z's error bound (sparse_argmax, point 4)
     type_start = np.zeros(N_TYPES + 1, dtype=np.int64)  # type k owns by_type[ts[k]:ts[k+1]]
     for q in range(EPISODE_STEPS):
         type_start[start[q] + 1] += 1
@@ -418,36 +449,90 @@ def _run_schedule(start, masked, net_arrays, plan, scratch):
                 outputs,
             )
         else:
+            first = -1
+            top = -np.inf
             m = 0
-            for i in range(N_PAIRS):
-                c = counts[i]
-                values[i] = _INPUTS[c]
-                nonzero[m] = i
-                m += c != 0
-            n_candidates = m if masked else N_PAIRS  # m > 0: the queue is never empty here
-            action = planned_argmax(
-                plan_kind,
-                hidden,
-                w_out,
-                b_out,
-                tail_ptr,
-                tail_src,
-                tail_w,
-                seen,
-                hidden_value,
-                order,
-                conn_ptr,
-                sources,
-                weights,
-                bias,
-                activation,
-                values,
-                nonzero,
-                m,
-                candidates,
-                n_candidates,
-                out,
-            )
+            if incremental:
+                for i in range(N_PAIRS):
+                    c = counts[i]
+                    if c != counted[i]:  # z += W[:, i] dx_i, only where a count changed
+                        dx = _INPUTS[c] - _INPUTS[counted[i]]
+                        for o in range(N_PAIRS):
+                            z[o] += w_by_input[i, o] * dx
+                        counted[i] = c
+                        err += err_unit
+            if lean:  # only inputs feed the outputs: the argmax of z over the candidates
+                for o in range(N_PAIRS):
+                    a = z[o] if counts[o] > 0 or not masked else -np.inf
+                    out[o] = a
+                    if a > top:
+                        top = a
+                        first = o
+            else:
+                for i in range(N_PAIRS):
+                    c = counts[i]
+                    values[i] = _INPUTS[c]
+                    nonzero[m] = i
+                    m += c != 0
+                if incremental:
+                    update_hidden(
+                        hidden,
+                        seen,
+                        hidden_value,
+                        order,
+                        conn_ptr,
+                        sources,
+                        weights,
+                        bias,
+                        activation,
+                        values,
+                    )
+                    first, top = approximate_argmax(
+                        z,
+                        tail_ptr,
+                        tail_src,
+                        tail_w,
+                        values,
+                        candidates,
+                        m if masked else N_PAIRS,
+                        out,
+                    )
+            action = first
+            # A branch, not a select: the next step goes on with `first` while the check runs.
+            if not (incremental and certified(plan_kind, first, top, err, out)):
+                action = UNDECIDED
+                if incremental and plan_kind == SIGMOID_OUTPUTS and top - err >= SATURATED:
+                    action = saturated_choice(err, out)
+                if action == UNDECIDED:  # the exact sums
+                    if lean:
+                        for i in range(N_PAIRS):
+                            c = counts[i]
+                            values[i] = _INPUTS[c]
+                            nonzero[m] = i
+                            m += c != 0
+                    action = planned_argmax(
+                        plan_kind,
+                        hidden,
+                        w_out,
+                        b_out,
+                        tail_ptr,
+                        tail_src,
+                        tail_w,
+                        seen,
+                        hidden_value,
+                        order,
+                        conn_ptr,
+                        sources,
+                        weights,
+                        bias,
+                        activation,
+                        values,
+                        nonzero,
+                        m,
+                        candidates,
+                        m if masked else N_PAIRS,  # m > 0: the queue is never empty here
+                        out,
+                    )
         k = action // N_RANGES
         r = action % N_RANGES
         if counts[action] > 0:  # the oldest job of the pair
@@ -492,7 +577,7 @@ def _episode_kernel(order, conn_ptr, sources, weights, bias, activation, outputs
     if not _valid_types(start):
         return np.nan, -1
     net_arrays = (order, conn_ptr, sources, weights, bias, activation, outputs)
-    plan = build_plan(N_PAIRS, *net_arrays)
+    plan = _plan(*net_arrays)
     scratch = _scratch(bias.shape[0], outputs.shape[0])
     return _run_schedule(start, masked, net_arrays, plan, scratch), EPISODE_STEPS
 
@@ -500,7 +585,7 @@ def _episode_kernel(order, conn_ptr, sources, weights, bias, activation, outputs
 @numba.njit(cache=True, error_model="numpy")
 def _episodes_kernel(order, conn_ptr, sources, weights, bias, activation, outputs, starts, masked):
     net_arrays = (order, conn_ptr, sources, weights, bias, activation, outputs)
-    plan = build_plan(N_PAIRS, *net_arrays)
+    plan = _plan(*net_arrays)
     scratch = _scratch(bias.shape[0], outputs.shape[0])
     n = starts.shape[0]
     returns = np.empty(n)

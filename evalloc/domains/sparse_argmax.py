@@ -49,6 +49,24 @@ in full. Three savings, each exact:
    Outputs that are all terminal identity nodes (the linear and MLP policies of CMA-ES
    and the evolution strategy) need no activation: the argmax runs on the sums.
    Other output activations take the reference pass.
+4. **Outputs are updated only where inputs changed, and the exact sums formed only when
+   the update cannot decide.** A kernel whose inputs change a few at a time (scheduling:
+   two to four of the 16 counts per step) keeps ``z = b + W x`` over the dense rows and
+   adds ``W[:, i] * dx_i`` for each input that changed (:func:`build_increments` lays
+   ``W`` out by input, so each update is one contiguous pass over the outputs). ``z``
+   rounds differently from the forward pass, but by a known amount: with ``u = 2**-53``
+   and ``K`` the largest ``|b_o| + sum_i |w_oi| X + sum_tail |w_j| V_j`` (``X`` the
+   largest input, ``V_j`` the largest value of the tail's source: ``X`` for an input, 1
+   for a sigmoid or tanh node), the forward pass's sum is within ``(n + 1) u K`` of the
+   real one (n terms, the standard bound on a recursive sum), and ``z`` plus the tail
+   within ``4 u K`` per update (the rounding of ``dx``, of the product and of the sum)
+   plus ``(n + 1) u K``. :func:`certified` takes the answer from ``z`` when the
+   largest output beats the next by more than twice that error (and, for sigmoid
+   outputs, by more than the sigmoid's tolerance of point 3, or is saturated while
+   every earlier candidate is provably not), which holds at almost every step; it
+   answers "undecided" otherwise (near ties, exact ties, NaN, unbounded tail sources),
+   and the kernel takes :func:`planned_argmax`, the exact sums. The bounds are used
+   with a factor of two to spare.
 
 The plan of a network (:func:`build_plan`) is made once per network and reused for every
 step; tests/domains and tests/test_sparse_argmax.py compare the results with the
@@ -60,7 +78,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from evalloc.networks import IDENTITY, SIGMOID, SIGMOID_SLOPE, activate
+from evalloc.networks import IDENTITY, SIGMOID, SIGMOID_SLOPE, TANH, activate
 
 # Plan kinds: how the outputs' argmax is taken.
 REFERENCE = 0  # forward_into in full, then the masked argmax
@@ -196,23 +214,9 @@ def planned_argmax(
     order; ``values`` and ``sums`` (``(n_outputs,)``) are also scratch. Returns -1
     without candidates. Inlined into the kernels' step loops.
     """
-    for h in range(hidden.shape[0]):
-        # A hidden node's value is a function of its sources' values: evaluated (exactly
-        # as forward_into) only when one of them differs from what it saw last time. (A
-        # zero that changed sign compares equal; it could only flip the sign of a zero.)
-        k = hidden[h]
-        node = order[k]
-        changed = False
-        for j in range(conn_ptr[k], conn_ptr[k + 1]):
-            v = values[numba.uint64(sources[j])]
-            changed |= v != seen[j]
-            seen[j] = v
-        if changed:
-            s = bias[node]
-            for j in range(conn_ptr[k], conn_ptr[k + 1]):
-                s += weights[j] * values[numba.uint64(sources[j])]
-            hidden_value[h] = activate(activation[node], s)
-        values[node] = hidden_value[h]
+    update_hidden(
+        hidden, seen, hidden_value, order, conn_ptr, sources, weights, bias, activation, values
+    )
     # The largest sum, the first candidate with it and the second largest sum (== the
     # largest on a tie) as the sums are formed, without branches on the data: these
     # comparisons are unpredictable and run every step.
@@ -241,6 +245,143 @@ def planned_argmax(
     if top - second > tolerance:  # every other candidate's output is smaller
         return first
     return _sigmoid_first_argmax(sums, cand, n_cand, tolerance, top)
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def update_hidden(
+    hidden, seen, hidden_value, order, conn_ptr, sources, weights, bias, activation, values
+):
+    """Put every hidden node's value in ``values`` (the plan's ``hidden``, ``seen`` and
+    ``hidden_value``, then the network's arrays), evaluating a node only when a source
+    changed."""
+    for h in range(hidden.shape[0]):
+        # A hidden node's value is a function of its sources' values: evaluated (exactly
+        # as forward_into) only when one of them differs from what it saw last time. (A
+        # zero that changed sign compares equal; it could only flip the sign of a zero.)
+        k = hidden[h]
+        node = order[k]
+        changed = False
+        for j in range(conn_ptr[k], conn_ptr[k + 1]):
+            v = values[numba.uint64(sources[j])]
+            changed |= v != seen[j]
+            seen[j] = v
+        if changed:
+            s = bias[node]
+            for j in range(conn_ptr[k], conn_ptr[k + 1]):
+                s += weights[j] * values[numba.uint64(sources[j])]
+            hidden_value[h] = activate(activation[node], s)
+        values[node] = hidden_value[h]
+
+
+UNDECIDED = -2  # saturated_choice's answer when it cannot tell: take the exact sums
+
+
+@numba.njit(cache=True, error_model="numpy")
+def build_increments(n_inputs, input_bound, plan, activation):
+    """What :func:`approximate_argmax` and :func:`certified` need beside a plan (module
+    docstring, point 4).
+
+    Args:
+        n_inputs: the network's inputs.
+        input_bound: the largest magnitude an input takes.
+        plan: the network's :func:`build_plan`.
+        activation: the network's activation codes.
+
+    Returns:
+        ``(w_by_input, err_unit, err_base)``: the plan's dense rows by input,
+        ``(n_inputs, n_outputs)``; the error bound's growth per update of ``z``,
+        ``err_unit``, and its part for forming the sums, ``err_base`` (the bound after
+        n updates is ``err_base + n err_unit``); both ``inf`` when no bound holds (a
+        reference plan, a tail from a node of unbounded value, sums that overflow).
+    """
+    kind, _, w_out, b_out, tail_ptr, tail_src, tail_w, _, _ = plan
+    n_out = b_out.shape[0]
+    w_by_input = np.ascontiguousarray(w_out.T)
+    largest = 0.0
+    terms = 0
+    for o in range(n_out):
+        k = abs(b_out[o])
+        for i in range(n_inputs):
+            k += abs(w_out[o, i]) * input_bound
+        for j in range(tail_ptr[o], tail_ptr[o + 1]):
+            src = tail_src[j]
+            if src < n_inputs:
+                bound = input_bound
+            elif activation[src] == SIGMOID or activation[src] == TANH:
+                bound = 1.0
+            else:
+                bound = np.inf
+            k += abs(tail_w[j]) * bound
+        largest = max(largest, k)
+        terms = max(terms, 1 + n_inputs + tail_ptr[o + 1] - tail_ptr[o])
+    if kind == REFERENCE or not largest < np.inf:
+        return w_by_input, np.inf, np.inf
+    u = 2.0**-52 * largest  # twice u K: the factor of two to spare
+    return w_by_input, 4.0 * u, (2.0 * terms + 4.0) * u
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def approximate_argmax(z, tail_ptr, tail_src, tail_w, values, cand, n_cand, approx):
+    """``(first, top)``: the first of the outputs ``cand[:n_cand]`` (ascending) with the
+    largest approximate sum, ``z`` (the dense part kept by updates) plus the tail over
+    ``values`` (the inputs and hidden values), and that sum; ``(-1, -inf)`` if none is
+    above -inf. Fills ``approx`` (``(n_outputs,)``) with the sums, -inf for the outputs
+    that are no candidates, for :func:`certified`."""
+    approx[:] = -np.inf
+    top = -np.inf
+    first = -1
+    for t in range(n_cand):
+        o = cand[t]
+        a = z[o]
+        for j in range(tail_ptr[o], tail_ptr[o + 1]):
+            a += tail_w[j] * values[numba.uint64(tail_src[j])]
+        approx[o] = a
+        if a > top:
+            top = a
+            first = o
+    return first, top
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def certified(kind, first, top, err, approx):
+    """Whether output ``first`` is the first argmax for sure: ``approx`` holds every
+    output's approximate sum (-inf for an output that is no candidate), ``top`` the
+    largest, first reached at ``first`` (-1 if none is above -inf), and ``err`` bounds
+    their error. It is when every other output's sum is below a threshold that makes its
+    output smaller for sure (not decided here: saturated sigmoids, see
+    :func:`saturated_choice`). The test counts the outputs not below the threshold
+    without a branch (vectorized): a branch per output, or a running second largest sum,
+    put a chain of dependent instructions on every step's critical path."""
+    if first < 0:
+        return False
+    if kind != SIGMOID_OUTPUTS:
+        threshold = top - 2.0 * err
+    else:
+        low, high = top - err, top + err
+        if not (LOWEST_SUM < low and high < SATURATED):
+            return False
+        # Every sum within err of top lies in (LOWEST_SUM, SATURATED): point 3's tolerance.
+        bound = _EXP_BOUND[int((high - LOWEST_SUM) * _BUCKETS)]
+        tolerance = _TOLERANCE * (1.0 + max(abs(low), abs(high))) * (1.0 + bound)
+        threshold = low - err - tolerance
+    above = 0  # first and the outputs that may reach it (NaN is not below)
+    for o in range(approx.shape[0]):
+        above += not approx[o] < threshold
+    return above == 1
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def saturated_choice(err, approx):
+    """With sigmoid outputs whose largest sum is ``SATURATED`` or more for sure: the first
+    output (ascending) whose output is 1.0 for sure, if every earlier one is below 1.0
+    for sure, else :data:`UNDECIDED`. ``approx`` and ``err`` as for :func:`certified`."""
+    for o in range(approx.shape[0]):
+        a = approx[o]
+        if a - err >= SATURATED:
+            return o
+        if not a + err < MAYBE_SATURATED:  # it may be 1.0 or not, or NaN
+            return UNDECIDED
+    return UNDECIDED
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")

@@ -46,7 +46,6 @@ from evalloc.allocators.base import EvaluationAllocator
 from evalloc.domains import job_scheduling, mountain_car
 from evalloc.domains.job_scheduling import ServerJobScheduling
 from evalloc.domains.mountain_car import MountainCar
-from evalloc.domains.sparse_argmax import build_plan
 from evalloc.networks import Network, PackedNetworks, network_arrays, pack_networks
 from evalloc.runtime.episodes import run_inline
 
@@ -284,7 +283,7 @@ def _scheduling_networks(nets):
     for k in range(nets.offsets.shape[1] - 1):
         net = network_arrays(nets, k)
         arrays.append(net)
-        plans.append(build_plan(nets.n_inputs, *net))
+        plans.append(job_scheduling._plan(*net))
         n_nodes = max(n_nodes, net[4].shape[0])
     return arrays, plans, job_scheduling._scratch(n_nodes, job_scheduling.N_PAIRS)
 
