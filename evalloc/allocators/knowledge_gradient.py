@@ -235,16 +235,32 @@ def _kg_argmax(
             arg_first = i
         elif m > second:
             second = m
+    # The pick is the first candidate with the largest index (the lowest on ties). The
+    # KG value never exceeds st phi(0), in floats too (f(z) <= f(0) = phi(0) for z <= 0,
+    # exp of a negative is at most 1, and rounding is monotone), so mu + horizon
+    # (st phi(0)), formed in the same operations, bounds the computed index from above:
+    # a candidate whose bound does not beat the best so far cannot be picked, and its
+    # exp and erfc are skipped. The candidate with the largest mean goes first, since it
+    # usually has the best index; then the others in order. The pick is the one the
+    # plain scan in index order makes (tests/allocators/test_knowledge_gradient.py).
     best = -1
     best_index = -np.inf
-    for i in range(k):
+    for t in range(-1, k):
+        i = arg_first if t < 0 else t
+        if i < 0 or (t >= 0 and i == arg_first):
+            continue
         ni = n[i]
         if ni < 0.0:
             continue
         st = sigma / math.sqrt(ni * (ni + 1.0))
+        m = mu[i]
+        if st > 0.0:
+            bound = m + horizon * (st * _INV_SQRT2PI)
+            if not (bound > best_index or (bound == best_index and i < best)):
+                continue
         other = second if i == arg_first else first
-        index = mu[i] + horizon * kg_value(mu[i], other, st)  # online KG decision
-        if index > best_index:
+        index = m + horizon * kg_value(m, other, st)  # online KG decision
+        if index > best_index or (index == best_index and i < best):
             best = i
             best_index = index
     return best

@@ -109,3 +109,33 @@ def test_an_unevaluated_candidate_with_a_prior_is_eligible():
 def test_invalid_skip_z_is_rejected():
     with pytest.raises(ValueError, match="skip_z"):
         KnowledgeGradient(skip_z=-0.5)
+
+
+def test_the_bounded_scan_picks_what_the_plain_scan_picks():
+    """_kg_argmax skips candidates whose bound on the index cannot beat the best so far;
+    the pick is the plain scan's (kg_argmax_gaussian over the same posterior), ties and
+    zero noise included."""
+    from evalloc.allocators.knowledge_gradient import _kg_argmax, kg_argmax_gaussian
+
+    rng = np.random.default_rng(0)
+    for _ in range(4000):
+        k = int(rng.integers(1, 40))
+        count = rng.integers(0, 6, k)
+        scale = rng.choice([1e-3, 1.0, 50.0])
+        mean = np.where(count > 0, rng.integers(-3, 4, k) * scale, 0.0)  # ties in the index
+        if rng.random() < 0.5:
+            mean = mean + rng.normal(0.0, scale, k) * (count > 0)
+        pending = rng.integers(0, 2, k)
+        prior_mean = rng.normal(0.0, scale, k)
+        prior_precision = np.where(rng.random(k) < 0.5, 0.0, rng.uniform(0.1, 2.0, k))
+        prior_precision /= scale**2
+        sigma = float(rng.choice([0.0, 0.1, 1.0, 3.0])) * scale
+        horizon = float(rng.choice([0.0, 1.0, 30.0, 1e4]))
+        mu, n = np.empty(k), np.empty(k)
+        pick = _kg_argmax(
+            mean, count, pending, 0.0, 1.0, prior_mean, prior_precision, sigma, horizon, mu, n
+        )
+        eligible = n >= 0.0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            st = sigma / np.sqrt(n * (n + 1.0))
+        assert pick == kg_argmax_gaussian(mu, st, eligible, horizon)
