@@ -88,8 +88,9 @@ class AdaptiveBudget:
     """A total of ``total_episodes`` episodes; each generation ends by a rule, at most
     ``cap`` episodes long (plus a final remainder shorter than a warm-up).
 
-    The rule (docs/design.md, "When a generation ends", derives it): after the warm-up,
-    and then after every further round of one episode per candidate, end the generation
+    The rule (docs/design.md, "When a generation ends", derives it): after the warm-up
+    and a second round, and then after every further round of one episode per
+    candidate, end the generation
     when breeding costs no more than a generation gains. The cost is the incumbent's
     lead over the mean child (its estimate shrunk by the noise it carries) lost during a
     new generation's warm-up and to its misidentification of the best child; the gain is
@@ -173,13 +174,16 @@ class AdaptiveBudget:
     def next_chunk(self, allocator: EvaluationAllocator) -> int:
         """Episodes to spend before asking again; 0 ends the generation.
 
-        The first chunk is the warm-up (one episode per candidate); each later one is
-        again one per candidate, or what the generation's budget has left.
+        The first two chunks are the warm-up and a second round (one episode per
+        candidate each), spent without asking the rule; each later one is again one per
+        candidate, or what the generation's budget has left.
         """
         left = self._budget - self._in_generation
         if left <= 0:
             return 0
-        if self._in_generation == 0:
+        if self._in_generation < 2 * self._n:
+            # Two rounds first: the rule then reads this generation's own noise, and the
+            # searcher never selects on one episode per candidate (docs/design.md).
             return min(self._n, left)
         after = self.remaining
         if after >= self._n and self.should_end_generation(allocator):
