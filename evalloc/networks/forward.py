@@ -7,13 +7,10 @@ that the tests hold the compiled one to.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numba
 import numpy as np
-
-if TYPE_CHECKING:
-    from evalloc.networks.network import Network
 
 # Activation codes, one per node (np.int64 array ``activation``).
 IDENTITY = 0
@@ -71,8 +68,12 @@ def forward_into(x, values, order, conn_ptr, sources, weights, bias, activation,
         out[o] = values[outputs[o]]
 
 
-def forward_reference(net: Network, x: np.ndarray) -> np.ndarray:
-    """Plain numpy forward pass, the readable reference for :func:`forward_into`."""
+def forward_reference(net: Any, x: np.ndarray) -> np.ndarray:
+    """Plain numpy forward pass, the readable reference for :func:`forward_into`.
+
+    ``net`` is a :class:`~evalloc.networks.network.Network` (not imported here: the
+    type's module imports this one, and the forward pass needs only its arrays).
+    """
     values = np.zeros(net.n_nodes)
     values[: net.n_inputs] = x
     hidden_and_outputs = np.arange(net.n_inputs, net.n_nodes)
