@@ -98,9 +98,9 @@ def _headline(summary: dict[str, Any]) -> dict[str, Any]:
 
 
 def _run_grid(grid: Any, out: Path, args: argparse.Namespace) -> Any:
+    """Run ``grid`` into ``out`` (already checked by :func:`_out_folder`)."""
     from evalloc.experiments.runner import run_grid
 
-    out = _out_folder(out)
     backend = _backend(args)
     configs = grid.configs()
     print(
@@ -134,11 +134,11 @@ def cmd_grid(args: argparse.Namespace) -> int:
     """``evalloc grid``: run (or resume) a grid, print its table, and its report with
     --report."""
     grid = grid_from_args(args)
+    out = _out_folder(args.out)
     if args.report:
         _require_plots()
-        _out_folder(args.out)
-        _check_report_target(args.out)  # before the first run, not after the last
-    outcome = _run_grid(grid, args.out, args)
+        _check_report_target(out)  # before the first run, not after the last
+    outcome = _run_grid(grid, out, args)
     _print_table(outcome.runs)
     if args.report:
         _report(args.out, None)

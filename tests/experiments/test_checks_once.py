@@ -153,3 +153,35 @@ def test_a_run_folder_edited_by_hand_meanwhile_is_proven_again_and_refused(
         runner.run_one(config, folder, progress=_EditsByHand(folder, name, data))
     assert (folder / name).read_bytes() == data  # the user's file is left as it is
     assert calls["write_run"] == 1 and calls["check_run_folder"] == 2
+
+
+def test_a_report_checks_its_folder_once_and_a_grid_report_at_both_ends(tmp_path, monkeypatch):
+    """``evalloc report`` checks the report folder once; ``grid --report`` checks it
+    before its first run and again when it writes, hours later maybe (as a run's folder
+    is proven again at its write), and probes ``--out`` once."""
+    import evalloc.cli.commands as commands
+    import evalloc.experiments.report.writing as writing
+
+    calls = {"check_report_folder": 0, "_out_folder": 0}
+    real_check, real_out = storage.check_report_folder, commands._out_folder
+
+    def check(*args, **kwargs):
+        calls["check_report_folder"] += 1
+        return real_check(*args, **kwargs)
+
+    def out_folder(*args, **kwargs):
+        calls["_out_folder"] += 1
+        return real_out(*args, **kwargs)
+
+    for module in [storage, writing, commands, *MODULES]:
+        if getattr(module, "check_report_folder", None) is real_check:
+            monkeypatch.setattr(module, "check_report_folder", check)
+    monkeypatch.setattr(commands, "_out_folder", out_folder)
+    assert _grid(tmp_path / "g") == 0
+    assert main(["report", str(tmp_path / "g"), "--out", str(tmp_path / "r")]) == 0
+    assert calls == {"check_report_folder": 1, "_out_folder": 1}
+    calls.update(check_report_folder=0, _out_folder=0)
+    args = ["grid", "--domain", "mountain-car", "--searcher", "neat", "--allocator", "uniform"]
+    args += ["--seeds", "2", "--backend", "serial", *TINY, "--out", str(tmp_path / "h")]
+    assert main([*args, "--report"]) == 0
+    assert calls == {"check_report_folder": 2, "_out_folder": 1}

@@ -103,9 +103,8 @@ def default_report_folder(results: Path) -> Path:
 
 
 def prepare_report_folder(out: Path) -> None:
-    """Make ``out`` a report folder evalloc may write into, or refuse before writing
-    (:func:`check_report_folder`); new or empty folders get the report marker."""
+    """Make ``out``, which :func:`check_report_folder` has accepted, a report folder:
+    created if new, given the report marker if it has none."""
     out = Path(out)
-    check_report_folder(out)
     out.mkdir(parents=True, exist_ok=True)
     ensure_marker(out / REPORT_MARKER, REPORT_FORMAT)
