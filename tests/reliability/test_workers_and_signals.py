@@ -108,6 +108,28 @@ def processes():
     return out
 
 
+def descendants(root: int) -> set[int]:
+    """Every process below ``root`` (parent links of /proc): with the suite on several
+    cores, another test's Ray workers may be running too, and they are not this grid's."""
+    children: dict[int, list[int]] = {}
+    for pid, ppid, _ in processes():
+        children.setdefault(ppid, []).append(pid)
+    found: set[int] = set()
+    todo = [root]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            if child not in found:
+                found.add(child)
+                todo.append(child)
+    return found
+
+
+def ray_runs_below(root: int) -> list[int]:
+    """The pids of the Ray workers below ``root`` busy with a run."""
+    mine = descendants(root)
+    return [p for p, _, cmd in processes() if cmd.startswith("ray::execute_run") and p in mine]
+
+
 def worker_events(path: Path) -> list[dict]:
     """The events the grid's workers announced so far (a line being written is left out)."""
     if not path.exists():
@@ -242,10 +264,7 @@ def test_a_killed_ray_worker_is_retried(tmp_path, reference):
     out = tmp_path / "g"
     driver = start_grid(out, "ray", 2)
     wait_for(lambda: finished_runs(out) >= 1, timeout=300, driver=driver)
-    victim = wait_for(
-        lambda: [pid for pid, _, cmd in processes() if cmd.startswith("ray::execute_run")],
-        driver=driver,
-    )[0]
+    victim = wait_for(lambda: ray_runs_below(driver.pid), driver=driver)[0]
     os.kill(victim, signal.SIGKILL)
     _, err = driver.communicate(timeout=300)
     assert driver.returncode == 0, err
