@@ -34,17 +34,21 @@ TINY: dict[str, str] = {  # script: the arguments of a tiny run
 }
 
 
-def test_every_benchmark_has_a_smoke_run() -> None:
-    scripts = sorted(p.name for p in BENCHMARKS.glob("*.py") if not p.name.startswith("_"))
-    assert scripts == sorted(TINY), "add the new script to TINY with the arguments of a tiny run"
+#: Parts of a script beyond its TINY run, each with the arguments of a tiny run.
+MORE_PARTS: list[tuple[str, str]] = [
+    ("noise_structure.py", "frozen --neat-seeds 1 --at 1 --population 6 --episodes 100"),
+    ("noise_structure.py", "selection --neat-seeds 1 --at 1 --population 6 --episodes 100"),
+    (
+        "noise_structure.py",
+        "handoff --neat-seeds 1,2 --generations 2 --population 6 --episodes 100",
+    ),
+]
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("script", sorted(TINY))
-def test_the_benchmark_runs_at_a_tiny_size(script: str) -> None:
+def _run(script: str, args: str) -> None:
     env = {**os.environ, "PYTHONPATH": str(BENCHMARKS.parent), "OPENBLAS_NUM_THREADS": "1"}
     done = subprocess.run(
-        [sys.executable, str(BENCHMARKS / script), *TINY[script].split()],
+        [sys.executable, str(BENCHMARKS / script), *args.split()],
         capture_output=True,
         text=True,
         env=env,
@@ -53,3 +57,20 @@ def test_the_benchmark_runs_at_a_tiny_size(script: str) -> None:
     )
     assert done.returncode == 0, done.stderr[-3000:]
     assert done.stdout.strip(), f"{script} printed nothing"
+
+
+def test_every_benchmark_has_a_smoke_run() -> None:
+    scripts = sorted(p.name for p in BENCHMARKS.glob("*.py") if not p.name.startswith("_"))
+    assert scripts == sorted(TINY), "add the new script to TINY with the arguments of a tiny run"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("script", sorted(TINY))
+def test_the_benchmark_runs_at_a_tiny_size(script: str) -> None:
+    _run(script, TINY[script])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("script", "args"), MORE_PARTS)
+def test_more_parts_run_at_a_tiny_size(script: str, args: str) -> None:
+    _run(script, args)
