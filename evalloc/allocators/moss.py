@@ -46,6 +46,25 @@ from evalloc.allocators.prior_aware import (
 from evalloc.core import checks
 
 
+class RankedCounts(NamedTuple):
+    """The effective counts behind Ada-UCB's ``H_i``, kept in ascending order between
+    picks (:func:`ranked_counts`, :func:`set_count`, :func:`refresh_ranks`).
+
+    A pick changes one or two effective counts (the candidate just observed or picked),
+    so instead of sorting all K every pick (:func:`ada_ranks`) the changed ones move to
+    their place by insertion and the prefix sums are recomputed from the first rank
+    that moved. The arrays are the same numbers :func:`ada_ranks` builds from scratch,
+    bit for bit: the sorted order of a multiset is unique and the sums are taken in the
+    same order (tests/allocators/test_index_kernels.py)."""
+
+    n: np.ndarray  # (K,) float64: each candidate's effective count at the last pick
+    ranked: np.ndarray  # (K,) float64: n in ascending order
+    root_prefix: np.ndarray  # (K + 1,) float64: [r] = sum of sqrt(ranked[:r]), left to right
+    stale: np.ndarray  # (3,) int64: [first rank of root_prefix out of date (K: none,
+    #   -1: ranked must be re-sorted), counts moved since the last refresh, 1 once a
+    #   count went down (or NaN) this generation, else 0]
+
+
 class MOSSState(NamedTuple):
     """The per-generation record of :class:`MOSS`."""
 
@@ -54,6 +73,8 @@ class MOSSState(NamedTuple):
     cursor: np.ndarray  # (1,) int64: position in warm
     prior: PriorRecord  # the generation's prior (zeros without one)
     c: float  # the exploration constant
+    n: np.ndarray  # (K,) float64: each candidate's effective count at the last pick
+    width: np.ndarray  # (K,) float64: the bonus per unit sigma at that count (Eq. 9.1)
 
 
 class AdaUCBState(NamedTuple):
@@ -64,7 +85,12 @@ class AdaUCBState(NamedTuple):
     cursor: np.ndarray  # (1,) int64: position in warm
     prior: PriorRecord  # the generation's prior (zeros without one)
     c: float  # the exploration constant
-    n: np.ndarray  # (K,) float64: scratch, effective counts
+    ranks: RankedCounts  # the effective counts, sorted
+    width: np.ndarray  # (K,) float64: MOSS's bonus per unit sigma with H_i = n_i, a bound
+    bonus: np.ndarray  # (K,) float64: the bonus per unit sigma at H_i, as last computed
+    rank: np.ndarray  # (K,) int64: the rank H_i was computed at (K: bonus out of date)
+    cap: np.ndarray  # (K,) float64: that bonus widened past rounding (inf: none yet)
+    mu: np.ndarray  # (K,) float64: scratch, posterior means
 
 
 class MOSS(PriorAwareAllocator):
@@ -97,13 +123,18 @@ class MOSS(PriorAwareAllocator):
     def _on_start(self, prior: Prior | None) -> None:
         super()._on_start(prior)
         s = self._stats
-        self._state = MOSSState(s.record, self._warm, self._cursor, self._prior_record, self.c)
+        k = s.n_candidates
+        self._state = MOSSState(
+            s.record, self._warm, self._cursor, self._prior_record, self.c, np.zeros(k), np.zeros(k)
+        )
 
     def _record(self) -> MOSSState | AdaUCBState:
         return self._state
 
     def _choose_after_warm_up(self, rng: np.random.Generator) -> int:
-        return int(_moss_argmax(*self._index_inputs(), self.c, float(self._stats.budget)))
+        horizon = float(self._stats.budget)
+        state = self._state
+        return int(_moss_argmax(*self._index_inputs(), self.c, horizon, state.n, state.width))
 
     def indices(self) -> np.ndarray:
         """The index of Eq. 9.1 in plain numpy, the readable reference for the kernel.
@@ -135,10 +166,17 @@ def _moss_argmax(
     sigma: float,
     c: float,
     horizon: float,
+    last_n: np.ndarray,
+    width: np.ndarray,
 ) -> int:
     """argmax of Eq. 9.1 over candidates with a return or a prior; means enter as
     ``(mean - center) * inv_scale`` (exact for 0 and 1), in the units of the priors
-    and ``sigma``."""
+    and ``sigma``.
+
+    The bonus per unit sigma depends on the effective count alone, which changes for
+    one or two candidates per pick: ``width[i]`` keeps it for the count ``last_n[i]``
+    and is recomputed (a log and a square root) only when that count changed. The
+    index is the same float :func:`ucb_index` gives."""
     k = mean.shape[0]
     s2 = sigma * sigma
     plain = center == 0.0 and inv_scale == 1.0
@@ -152,7 +190,10 @@ def _moss_argmax(
         m = standardized(mean[i], n_obs, center, inv_scale, plain)
         mu = shrunk_mean(n0, prior_mean[i], n_obs, m)
         n = n0 + n_obs + pending[i]
-        index = ucb_index(mu, sigma, c, horizon, k * n, n)  # Eq. (9.1)
+        if n != last_n[i]:
+            last_n[i] = n
+            width[i] = bonus_width(c, horizon, k * n, n)
+        index = mu + sigma * width[i]  # Eq. (9.1), ucb_index(mu, sigma, c, horizon, k n, n)
         if index > best_index:
             best = i
             best_index = index
@@ -183,10 +224,20 @@ class AdaUCB(MOSS):
 
     def _on_start(self, prior: Prior | None) -> None:
         super()._on_start(prior)
-        self._n = np.empty(self._stats.n_candidates)  # scratch for the kernel
         s = self._stats
+        k = s.n_candidates
         self._ada_state = AdaUCBState(
-            s.record, self._warm, self._cursor, self._prior_record, self.c, self._n
+            s.record,
+            self._warm,
+            self._cursor,
+            self._prior_record,
+            self.c,
+            ranked_counts(k),
+            np.zeros(k),
+            np.zeros(k),
+            np.full(k, k),
+            np.full(k, np.inf),
+            np.empty(k),
         )
 
     def _record(self) -> AdaUCBState:
@@ -194,7 +245,9 @@ class AdaUCB(MOSS):
 
     def _choose_after_warm_up(self, rng: np.random.Generator) -> int:
         budget = float(self._stats.budget)
-        return int(_ada_argmax(*self._index_inputs(), self.c, budget, self._n))
+        state = self._ada_state
+        inputs = self._index_inputs()
+        return int(_ada_argmax(*inputs, self.c, budget, *state[5:]))
 
     def indices(self) -> np.ndarray:
         """The Ada-UCB index in plain numpy (O(K^2)), the readable reference.
@@ -225,45 +278,184 @@ def _ada_argmax(
     sigma: float,
     c: float,
     horizon: float,
-    n: np.ndarray,
+    ranks: RankedCounts,
+    width: np.ndarray,
+    bonus: np.ndarray,
+    rank: np.ndarray,
+    cap: np.ndarray,
+    mu: np.ndarray,
 ) -> int:
-    """argmax of the Ada-UCB index, ``H_i`` from :func:`ada_confidence`. Means enter
-    as ``(mean - center) * inv_scale``, as in :func:`_moss_argmax`."""
+    """argmax of the Ada-UCB index, ``H_i`` from :func:`ada_confidence` (ties: the lowest
+    index). Means enter as ``(mean - center) * inv_scale``, as in :func:`_moss_argmax`.
+
+    The index is ``mu_i + sigma b_i`` with ``b_i`` the bonus per unit sigma, a log and
+    a square root of ``n_i`` and ``H_i``; a pick changes one or two effective counts,
+    so most ``b_i`` are as they were, and are kept:
+
+    - ``ranks`` keeps the effective counts sorted (:class:`RankedCounts`);
+    - ``bonus[i]`` is ``b_i`` as computed at rank ``rank[i]`` (the number of smaller
+      counts). ``H_i = n_i (K - r) + sqrt(n_i) root_prefix[r]`` is the same float as
+      long as ``n_i`` is and no rank up to ``r`` moved, so ``b_i`` is recomputed only
+      when ``n_i`` changed or a count at or below its rank did (a float: bit for bit);
+    - two bounds on ``b_i`` spare most of the others a new one. ``H_i >= n_i`` (the
+      ``j = i`` term), so MOSS's bonus with ``H = n_i``, which depends on ``n_i`` alone,
+      kept in ``width`` (times ``1 + 1e-9``, above any rounding of the log), is one.
+      And while no effective count went down this generation (none does without a
+      prior: a pick moves one from pending to observed), ``H_i`` only grew and ``n_i``
+      too, so the last ``b_i`` computed, widened past the rounding of ``H_i``'s sum
+      and of the log (``cap``), is another. A candidate whose bound cannot beat the best
+      index so far needs no new ``b_i``; the kept indices are scanned first, so the bar
+      is high when the others are.
+
+    The pick is the plain scan's in index order (tests/allocators/test_index_kernels.py).
+    """
     k = mean.shape[0]
     s2 = sigma * sigma
     plain = center == 0.0 and inv_scale == 1.0
+    last_n = ranks.n
+    eligible = False
     for i in range(k):
         n0 = prior_precision[i] * s2
-        n[i] = n0 + count[i] + pending[i] if (count[i] > 0 or n0 > 0.0) else 0.0
-    ranked, root_prefix = ada_ranks(n)
+        ni = n0 + count[i] + pending[i] if (count[i] > 0 or n0 > 0.0) else 0.0
+        if ni != last_n[i]:
+            if ni > 0.0:
+                width[i] = bonus_width(c, horizon, ni, ni) * _ABOVE_ROUNDING
+            set_count(ranks, i, ni)
+            rank[i] = k
+        if ni > 0.0:  # (a NaN count's index is NaN, never picked)
+            m = standardized(mean[i], count[i], center, inv_scale, plain)
+            mu[i] = shrunk_mean(n0, prior_mean[i], count[i], m)
+            eligible = True
+    if not eligible:
+        return -1
+    moved = ranks.stale[0]  # the first rank that moved since the last pick (-1: all)
+    ranked, root_prefix = refresh_ranks(ranks)
+    # First the candidates whose bonus is kept: their indices set the bar that the
+    # others' bounds must pass before their bonus is recomputed.
     best = -1
     best_index = -np.inf
     for i in range(k):
-        ni = n[i]
-        if ni <= 0.0:
+        if rank[i] >= moved:
+            rank[i] = k  # its H_i may have changed
+        elif last_n[i] > 0.0:
+            index = mu[i] + sigma * bonus[i]  # ucb_index(mu, sigma, c, horizon, H_i, n_i)
+            if index > best_index:
+                best = i
+                best_index = index
+    grew = ranks.stale[2] == 0  # every count only grew: the caps are bounds
+    for i in range(k):
+        ni = last_n[i]
+        if rank[i] < k or not ni > 0.0:
             continue
-        n_obs = count[i]
-        n0 = prior_precision[i] * s2
-        m = standardized(mean[i], n_obs, center, inv_scale, plain)
-        mu = shrunk_mean(n0, prior_mean[i], n_obs, m)
-        index = ucb_index(mu, sigma, c, horizon, ada_confidence(ni, ranked, root_prefix), ni)
-        if index > best_index:
+        ceiling = min(width[i], cap[i]) if grew else width[i]
+        bound = mu[i] + sigma * ceiling
+        if not (bound > best_index or (bound == best_index and i < best)):
+            continue  # (a NaN bound: the index is NaN too)
+        r = np.searchsorted(ranked, ni)  # first rank with n_j >= n_i
+        b = bonus_width(c, horizon, ada_confidence_at(ni, r, ranked, root_prefix), ni)
+        bonus[i] = b
+        rank[i] = r
+        # H_i's sum of K + 4 rounded terms is within (2 K + 8) 2^-53 of the exact one
+        # (relatively), which moves the log by as much: 1e-12 (K + 1) covers it.
+        cap[i] = b * _ABOVE_ROUNDING + math.sqrt(c * 1e-12 * (k + 1) / ni)
+        index = mu[i] + sigma * b
+        if index > best_index or (index == best_index and i < best):
             best = i
             best_index = index
     return best
+
+
+_ABOVE_ROUNDING = 1.0 + 1e-9  # widens a bound past the log's rounding (below 1e-15)
+
+
+@numba.njit(cache=True, inline="always")
+def bonus_width(c: float, horizon: float, h: float, n: float) -> float:
+    """The bonus per unit sigma, ``sqrt(c max(0, log(e / H)) / n)``."""
+    return math.sqrt(c * max(0.0, math.log(horizon / h)) / n)
 
 
 @numba.njit(cache=True, inline="always")
 def ucb_index(mu: float, sigma: float, c: float, horizon: float, h: float, n: float) -> float:
     """The horizon-aware index ``mu + sigma sqrt(c max(0, log(e / H)) / n)`` that MOSS
     (``H = K n``, Eq. 9.1), Ada-UCB (``H = H_i``) and Thompson sampling's clip share."""
-    return mu + sigma * math.sqrt(c * max(0.0, math.log(horizon / h)) / n)
+    return mu + sigma * bonus_width(c, horizon, h, n)
+
+
+def ranked_counts(k: int) -> RankedCounts:
+    """A :class:`RankedCounts` for K candidates with no effective count yet (all 0)."""
+    return RankedCounts(np.zeros(k), np.zeros(k), np.zeros(k + 1), np.array([k, 0, 0]))
+
+
+_MOVES_BEFORE_SORTING = 8  # more changed counts than this in one pick: sort them all
+
+
+@numba.njit(cache=True)
+def set_count(ranks: RankedCounts, i: int, new: float) -> None:
+    """Make ``new`` candidate i's effective count, moving it to its rank: O(the ranks
+    it passes). Many changes at once (a prior's pseudo-episodes change with sigma) or a
+    NaN leave the order to be sorted afresh by :func:`refresh_ranks`."""
+    n, ranked, stale = ranks.n, ranks.ranked, ranks.stale
+    old = n[i]
+    n[i] = new
+    if not new >= old:
+        stale[2] = 1
+    if stale[0] < 0:
+        return
+    stale[1] += 1
+    k = ranked.shape[0]
+    if stale[1] > _MOVES_BEFORE_SORTING or math.isnan(old) or math.isnan(new):
+        stale[0] = -1
+        return
+    # the last copy of old (moving up) or the first (moving down): passes no equal value
+    lo, hi = 0, k
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if ranked[mid] < old or (new > old and ranked[mid] == old):
+            lo = mid + 1
+        else:
+            hi = mid
+    p = lo - 1 if new > old else lo
+    if not (0 <= p < k and ranked[p] == old):  # cannot happen; sort afresh if it does
+        stale[0] = -1
+        return
+    if new > old:
+        first = p
+        while p + 1 < k and ranked[p + 1] < new:
+            ranked[p] = ranked[p + 1]
+            p += 1
+    else:
+        while p > 0 and ranked[p - 1] > new:
+            ranked[p] = ranked[p - 1]
+            p -= 1
+        first = p
+    ranked[p] = new
+    stale[0] = min(stale[0], first)
+
+
+@numba.njit(cache=True)
+def refresh_ranks(ranks: RankedCounts) -> tuple[np.ndarray, np.ndarray]:
+    """``(ranked, root_prefix)`` brought up to date: what :func:`ada_ranks` returns for
+    ``ranks.n``, recomputing the sums only from the first rank that moved
+    (``ranks.stale[0]`` before the call; -1: re-sorted)."""
+    ranked, root_prefix, stale = ranks.ranked, ranks.root_prefix, ranks.stale
+    k = ranked.shape[0]
+    first = stale[0]
+    if first < 0:
+        ranked[:] = np.sort(ranks.n)
+        first = 0
+    for r in range(first, k):
+        root_prefix[r + 1] = root_prefix[r] + math.sqrt(ranked[r])
+    # NaN counts (np.sort puts them last) leave the order to be re-sorted next time
+    stale[0] = -1 if k > 0 and math.isnan(ranked[k - 1]) else k
+    stale[1] = 0
+    return ranked, root_prefix
 
 
 @numba.njit(cache=True)
 def ada_ranks(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The effective counts sorted, and the prefix sums of their square roots: what
-    :func:`ada_confidence` reads, built once per pick in O(K log K)."""
+    """The effective counts sorted, and the prefix sums of their square roots, from
+    scratch in O(K log K): what :func:`ada_confidence` reads (:class:`RankedCounts`
+    keeps them up to date instead)."""
     k = n.shape[0]
     ranked = np.sort(n)
     root_prefix = np.zeros(k + 1)
@@ -278,6 +470,12 @@ def ada_confidence(ni: float, ranked: np.ndarray, root_prefix: np.ndarray) -> fl
     from :func:`ada_ranks`: ``n_i #{j: n_j >= n_i} + sqrt(n_i) sum_{j: n_j < n_i}
     sqrt(n_j)``."""
     r = np.searchsorted(ranked, ni)  # first rank with n_j >= n_i
+    return ada_confidence_at(ni, r, ranked, root_prefix)
+
+
+@numba.njit(cache=True, inline="always")
+def ada_confidence_at(ni: float, r: int, ranked: np.ndarray, root_prefix: np.ndarray) -> float:
+    """:func:`ada_confidence` for a count ``ni`` of rank ``r`` (``r`` counts below it)."""
     return ni * (ranked.shape[0] - r) + math.sqrt(ni) * root_prefix[r]
 
 
@@ -295,7 +493,7 @@ def _moss_choose(state: MOSSState, rng: np.random.Generator) -> int:
         return i
     horizon = float(s.budget)
     return _moss_argmax(s.mean, s.counts, s.pending, 0.0, 1.0, state.prior.mean, precision,
-                        sigma, state.c, horizon)  # fmt: skip
+                        sigma, state.c, horizon, state.n, state.width)  # fmt: skip
 
 
 @numba.njit(cache=True)
@@ -306,7 +504,8 @@ def _ada_choose(state: AdaUCBState, rng: np.random.Generator) -> int:
         return i
     horizon = float(s.budget)
     return _ada_argmax(s.mean, s.counts, s.pending, 0.0, 1.0, state.prior.mean, precision,
-                       sigma, state.c, horizon, state.n)  # fmt: skip
+                       sigma, state.c, horizon, state.ranks, state.width, state.bonus, state.rank,
+                       state.cap, state.mu)  # fmt: skip
 
 
 @numba.njit(cache=True)

@@ -31,8 +31,8 @@ def _fields(record: tuple, prefix: str = "") -> dict:
     for field, value in zip(record._fields, record, strict=True):  # type: ignore[attr-defined]
         if hasattr(value, "_fields"):
             out.update(_fields(value, f"{prefix}{field}."))
-        elif field not in ("n", "mu", "capped"):  # scratch: nothing carried between picks
-            out[prefix + field] = np.copy(value)
+        elif field not in ("mu", "capped"):  # scratch, written before it is read
+            out[prefix + field] = np.copy(value)  # the state kept between picks too
     return out
 
 

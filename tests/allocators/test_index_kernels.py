@@ -10,6 +10,7 @@ to rounding: the kernels may sum in another order).
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import pytest
 
@@ -19,8 +20,9 @@ from evalloc.allocators import (
     IntervalEstimation,
     KnowledgeGradient,
     Prior,
+    moss,
 )
-from evalloc.allocators.prior_aware import warm_up_order
+from evalloc.allocators.prior_aware import shrunk_mean, standardized, warm_up_order
 
 RULES = {
     "moss": (lambda: MOSS(), "indices"),
@@ -93,7 +95,8 @@ def test_the_check_catches_a_wrong_kernel(monkeypatch):
     import evalloc.allocators.moss as moss
 
     def mutant(*args):
-        return moss._moss_argmax(*args[:-1])  # the same state, without Ada-UCB's scratch
+        k = args[0].shape[0]  # the same state, with MOSS's cache instead of Ada-UCB's
+        return moss._moss_argmax(*args[:10], np.zeros(k), np.zeros(k))
 
     monkeypatch.setattr(moss, "_ada_argmax", mutant)
     with pytest.raises(AssertionError, match="ada-ucb"):
@@ -146,3 +149,146 @@ def test_the_truncation_check_tells_the_two_clips_apart():
             alloc.record(i, x)
         bounds[clip] = alloc.clip_bounds()
     assert not np.allclose(bounds["ada"], bounds["moss"])
+
+
+# -- the kept state of MOSS and Ada-UCB against a computation from scratch -------------
+
+
+@numba.njit
+def _plain_moss(mean, count, pending, center, inv_scale, prior_mean, prior_precision, sigma,
+                c, horizon):  # fmt: skip
+    """MOSS's pick from scratch: every index by ucb_index, in index order."""
+    k = mean.shape[0]
+    s2 = sigma * sigma
+    plain = center == 0.0 and inv_scale == 1.0
+    best, best_index = -1, -np.inf
+    for i in range(k):
+        n0 = prior_precision[i] * s2
+        if count[i] == 0 and n0 <= 0.0:
+            continue
+        m = standardized(mean[i], count[i], center, inv_scale, plain)
+        mu = shrunk_mean(n0, prior_mean[i], count[i], m)
+        n = n0 + count[i] + pending[i]
+        index = moss.ucb_index(mu, sigma, c, horizon, k * n, n)
+        if index > best_index:
+            best, best_index = i, index
+    return best
+
+
+@numba.njit
+def _plain_ada(mean, count, pending, center, inv_scale, prior_mean, prior_precision, sigma,
+               c, horizon):  # fmt: skip
+    """Ada-UCB's pick from scratch: the counts sorted anew, every index, in index order."""
+    k = mean.shape[0]
+    s2 = sigma * sigma
+    plain = center == 0.0 and inv_scale == 1.0
+    n = np.empty(k)
+    for i in range(k):
+        n0 = prior_precision[i] * s2
+        n[i] = n0 + count[i] + pending[i] if (count[i] > 0 or n0 > 0.0) else 0.0
+    ranked, root_prefix = moss.ada_ranks(n)
+    best, best_index = -1, -np.inf
+    for i in range(k):
+        if n[i] <= 0.0:
+            continue
+        n0 = prior_precision[i] * s2
+        m = standardized(mean[i], count[i], center, inv_scale, plain)
+        mu = shrunk_mean(n0, prior_mean[i], count[i], m)
+        h = moss.ada_confidence(n[i], ranked, root_prefix)
+        index = moss.ucb_index(mu, sigma, c, horizon, h, n[i])
+        if index > best_index:
+            best, best_index = i, index
+    return best
+
+
+@pytest.mark.parametrize("name", ["moss", "ada-ucb"])
+def test_the_kept_bonuses_pick_what_a_scan_from_scratch_picks(name):
+    """MOSS and Ada-UCB keep per-candidate bonuses, sorted counts and bounds between
+    picks; over random generations (priors or none, pending picks, record(), ties,
+    returns at random scales) every pick is the one a scan from scratch makes, exactly."""
+    plain_scan = _plain_moss if name == "moss" else _plain_ada
+    checks = 0
+    for seed in range(80):
+        rng = np.random.default_rng(seed)
+        k = int(rng.integers(1, 60))
+        budget = int(rng.integers(k, 30 * k + 2))
+        scale = 10.0 ** rng.uniform(-3, 4)
+        means = rng.normal(0.0, scale, k)
+        alloc = MOSS() if name == "moss" else AdaUCB()
+        prior = _random_prior(rng, k, scale)
+        if prior is not None and rng.random() < 0.5:  # a few priors: counts move one by one
+            prior = Prior(mean=prior.mean, std=prior.std, known=rng.random(k) < 0.1)
+        alloc.start(k, budget, prior=prior)
+        ties = rng.random() < 0.3
+        pending: list[int] = []
+        while alloc.remaining > 0:
+            if rng.random() < 0.05:
+                alloc.record(int(rng.integers(k)), float(rng.integers(-2, 3)) * scale)
+                continue
+            warm = alloc._cursor[0] < alloc._warm.shape[0] or alloc.stats.spent == 0
+            if not warm:
+                s = alloc.stats
+                want = plain_scan(*alloc._index_inputs(), alloc.c, float(s.budget))
+            i = alloc.select(rng)
+            if not warm:
+                assert i == want, f"{name} (seed {seed}) picked {i}; from scratch: {want}"
+                checks += 1
+            pending.append(i)
+            while pending and (rng.random() < 0.6 or alloc.remaining == 0):
+                j = pending.pop(int(rng.integers(len(pending))))
+                x = float(rng.integers(-2, 3)) if ties else rng.standard_normal()
+                alloc.observe(j, means[j] + scale * x)
+    assert checks > 3000
+
+
+def test_the_ranked_counts_are_the_sorted_counts():
+    """RankedCounts after random sequences of changes (up, down, many at once, ties,
+    zeros, NaN) is what ada_ranks computes from scratch, bit for bit."""
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        k = int(rng.integers(1, 30))
+        ranks = moss.ranked_counts(k)
+        for _ in range(int(rng.integers(1, 60))):
+            for _ in range(int(rng.choice([1, 1, 2, 12]))):
+                i = int(rng.integers(k))
+                old = ranks.n[i]
+                new = {
+                    0: old + 1.0,
+                    1: float(rng.integers(0, 5)),
+                    2: max(old - 1.0, 0.0),
+                    3: rng.uniform(0.0, 5.0),
+                    4: np.nan,
+                }[int(rng.choice(5, p=[0.5, 0.2, 0.1, 0.18, 0.02]))]
+                moss.set_count(ranks, i, new)
+            if rng.random() < 0.8:
+                ranked, root_prefix = moss.refresh_ranks(ranks)
+                want_ranked, want_prefix = moss.ada_ranks(ranks.n)
+                np.testing.assert_array_equal(ranked, want_ranked)
+                np.testing.assert_array_equal(root_prefix, want_prefix)
+
+
+def test_the_kept_bonuses_follow_any_sequence_of_counts():
+    """Ada-UCB's kernel on arbitrary successive states (counts and pending picks moving
+    up and down, one or a few at a time, means changing with them): every pick is the
+    scan from scratch's, so the kept bonuses are dropped whenever H_i may have changed."""
+    rng = np.random.default_rng(1)
+    for _ in range(300):
+        k = int(rng.integers(1, 12))
+        count = rng.integers(0, 4, k)
+        pending = np.zeros(k, dtype=np.int64)
+        mean = rng.normal(0.0, 0.3, k)
+        precision = np.where(rng.random(k) < 0.2, rng.uniform(0.1, 2.0, k), 0.0)
+        prior_mean = rng.normal(0.0, 0.3, k)
+        state = AdaUCB()
+        state.start(k, 10 * k)
+        kept = state._ada_state[5:]
+        horizon = float(rng.integers(k, 40 * k))
+        for _ in range(60):
+            for _ in range(int(rng.choice([1, 1, 2, 3]))):
+                i = int(rng.integers(k))
+                count[i] = max(count[i] + int(rng.choice([-2, -1, 1, 1, 3])), 0)
+                pending[i] = int(rng.integers(0, 3))
+                mean[i] = rng.normal(0.0, 0.3)
+            sigma = float(rng.choice([0.5, 1.0])) if rng.random() < 0.3 else 1.0
+            args = (mean, count, pending, 0.0, 1.0, prior_mean, precision, sigma, 0.3, horizon)
+            assert moss._ada_argmax(*args, *kept) == _plain_ada(*args)
