@@ -25,7 +25,14 @@ import numba
 import numpy as np
 
 from evalloc.allocators import compiled_rule
-from evalloc.allocators.base import AFTER_WARM_UP, Prior, StatsRecord, WarmUpAllocator
+from evalloc.allocators.base import (
+    AFTER_WARM_UP,
+    N_PENDING,
+    SPENT,
+    Prior,
+    StatsRecord,
+    WarmUpAllocator,
+)
 from evalloc.core import checks
 
 STD_ESTIMATES = ("own", "pooled")
@@ -39,6 +46,13 @@ class IntervalEstimationState(NamedTuple):
     cursor: np.ndarray  # (1,) int64: position in warm
     z: float  # the bound's width in standard errors
     own: bool  # sigma(p) from p's own returns (else the pooled value)
+    # The compiled pick's memo for the own deviation (see _choose_compiled): only the
+    # observed candidate's bound changes, except the ones that read the pooled value.
+    memo_bound: np.ndarray  # (K,) float64: the bound with the own deviation; the mean where
+    # count == 1; -inf where count == 0
+    memo_pooled: np.ndarray  # (K,) float64: 1.0 where count == 1 (z times the pooled value
+    # is added), else 0.0
+    memo_spent: np.ndarray  # (1,) int64: the episodes spent when the memo was last right
 
 
 def confidence_z(alpha: float) -> tuple[float, float]:
@@ -106,8 +120,16 @@ class IntervalEstimation(WarmUpAllocator):
     def _on_start(self, prior: Prior | None) -> None:
         super()._on_start(prior)
         self._own = self.std_estimate == "own"
+        k = self._stats.n_candidates
         self._state = IntervalEstimationState(
-            self._stats.record, self._warm, self._cursor, self.z, self._own
+            self._stats.record,
+            self._warm,
+            self._cursor,
+            self.z,
+            self._own,
+            np.full(k, -np.inf),  # no candidate has an episode yet
+            np.zeros(k),
+            np.zeros(1, dtype=np.int64),
         )
 
     def _record(self) -> IntervalEstimationState:
@@ -161,11 +183,35 @@ def _highest_bound(
         if c == 0:
             continue
         sigma = math.sqrt(m2[i] / (c - 1)) / m2_scale if own and c > 1 else shared_std
-        bound = mean[i] + z * sigma / math.sqrt(c + pending[i])  # Algorithm 3, line 6
+        bound = _bound(mean[i], z, sigma, c + pending[i])
         if bound > best_bound:
             best = i
             best_bound = bound
     return best
+
+
+@numba.njit(cache=True, inline="always")
+def _bound(mean: float, z: float, sigma: float, n: int) -> float:
+    """Algorithm 3, line 6: ``mean + z sigma / sqrt(n)``, the one expression both paths
+    evaluate (so that the memo of the compiled pick holds the same bits)."""
+    return mean + z * sigma / math.sqrt(n)
+
+
+@numba.njit(cache=True, inline="always")
+def _remember(state: IntervalEstimationState, i: int) -> None:
+    """Candidate i's entry of the memo, from its statistics."""
+    stats = state.stats
+    c = stats.counts[i]
+    if c == 0:
+        state.memo_bound[i] = -np.inf
+        state.memo_pooled[i] = 0.0
+    elif c == 1:
+        state.memo_bound[i] = stats.mean[i]
+        state.memo_pooled[i] = 1.0
+    else:
+        sigma = math.sqrt(stats.m2[i] / (c - 1)) / stats.totals[1]
+        state.memo_bound[i] = _bound(stats.mean[i], state.z, sigma, c + stats.pending[i])
+        state.memo_pooled[i] = 0.0
 
 
 @numba.njit(cache=True)
@@ -177,6 +223,28 @@ def _choose_compiled(state: IntervalEstimationState, rng: np.random.Generator) -
     sigma = compiled_rule.shared_std(stats)
     if sigma < 0.0:
         return compiled_rule.ASK_SHARED_STD
+    counters = stats.counters
+    shift = state.z * sigma  # z sigma / sqrt(1): the bound of a candidate with one episode
+    if state.own and counters[N_PENDING] == 0 and stats.totals[1] == 1.0 and abs(shift) < np.inf:
+        # With the own deviation, a candidate's bound changes only when it is observed,
+        # unless it has one episode (then it reads the pooled value, the same shift for
+        # all): the memo keeps the rest, and the pick is one pass without a square root
+        # or a division, bit for bit _highest_bound's (mean + 1.0 * shift is
+        # mean + z sigma / sqrt(1); a bound + 0.0 * shift is the bound). The memo is
+        # right while every episode since it was built went through _observe_compiled.
+        if state.memo_spent[0] != counters[SPENT]:
+            for i in range(stats.counts.shape[0]):
+                _remember(state, i)
+            state.memo_spent[0] = counters[SPENT]
+        bound, pooled = state.memo_bound, state.memo_pooled
+        best = -1
+        best_bound = -np.inf
+        for i in range(bound.shape[0]):
+            b = bound[i] + pooled[i] * shift
+            if b > best_bound:
+                best = i
+                best_bound = b
+        return best
     return _highest_bound(
         stats.mean,
         stats.counts,
@@ -191,7 +259,12 @@ def _choose_compiled(state: IntervalEstimationState, rng: np.random.Generator) -
 
 @numba.njit(cache=True)
 def _observe_compiled(state: IntervalEstimationState, i: int, x: float) -> None:
-    pass  # the statistics are all the rule reads
+    # The statistics are all the rule reads; the memo follows them when it was right
+    # before this episode (else the next pick rebuilds it).
+    spent = state.stats.counters[SPENT]
+    if state.own and state.memo_spent[0] == spent - 1:
+        _remember(state, i)
+        state.memo_spent[0] = spent
 
 
 compiled_rule.register(IntervalEstimationState, _choose_compiled, _observe_compiled)

@@ -31,7 +31,9 @@ def _fields(record: tuple, prefix: str = "") -> dict:
     for field, value in zip(record._fields, record, strict=True):  # type: ignore[attr-defined]
         if hasattr(value, "_fields"):
             out.update(_fields(value, f"{prefix}{field}."))
-        elif field not in ("n", "mu", "capped"):  # scratch: nothing carried between picks
+        elif field not in ("n", "mu", "capped") and not field.startswith("memo_"):
+            # (scratch, nothing carried between picks; and a compiled pick's memo, which
+            # the Python path neither reads nor keeps: the choices check it)
             out[prefix + field] = np.copy(value)
     return out
 
@@ -104,6 +106,31 @@ def test_the_compiled_pair_is_select_and_observe(name: str, scenario: dict) -> N
     assert mine.keys() == theirs.keys()
     for key in mine:
         np.testing.assert_array_equal(mine[key], theirs[key], err_msg=key)
+
+
+@pytest.mark.parametrize("name", COMPILED)
+def test_a_generation_may_pass_between_the_paths_at_any_episode(name: str) -> None:
+    """Chunks of a generation alternating between the compiled pair and select/observe
+    (a compiled rule's memo, such as interval estimation's, must notice the episodes the
+    Python path took): the same choices and random stream as Python alone."""
+    returns = np.round(np.random.default_rng(2).normal(size=300), 1)  # with ties
+    outcomes = []
+    for mixed in (True, False):
+        rng = np.random.default_rng(3)
+        alloc = make_allocator(name, **PARAMS.get(name, {}))
+        alloc.start(9, 300)
+        choices = np.empty(300, dtype=np.int32)
+        for chunk, first in enumerate(range(0, 300, 37)):
+            last = min(first + 37, 300)
+            if mixed and chunk % 2 == 0:
+                choices[first:last] = replay_allocation(alloc, returns[first:last], rng)
+                continue
+            for j in range(first, last):
+                choices[j] = i = alloc.select(rng)
+                alloc.observe(i, float(returns[j]))
+        outcomes.append((choices, rng.bit_generator.state))
+    np.testing.assert_array_equal(outcomes[0][0], outcomes[1][0])
+    assert outcomes[0][1] == outcomes[1][1]
 
 
 @pytest.mark.parametrize("name", COMPILED)

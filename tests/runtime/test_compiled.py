@@ -67,14 +67,15 @@ def policies(domain_name: str, rng: np.random.Generator, k: int) -> list:
 
 def allocator_state(alloc: EvaluationAllocator) -> dict:
     """Every field of the allocator's record (its statistics included), copied; scratch
-    arrays, whose contents carry nothing between picks, left out."""
+    arrays, whose contents carry nothing between picks, and a compiled pick's memo
+    (``memo_*``, which the Python path neither reads nor keeps) left out."""
     state: dict = {}
 
     def walk(record: tuple, prefix: str) -> None:
         for field, value in zip(record._fields, record, strict=True):  # type: ignore[attr-defined]
             if hasattr(value, "_fields"):
                 walk(value, f"{prefix}{field}.")
-            elif field not in SCRATCH:
+            elif field not in SCRATCH and not field.startswith("memo_"):
                 state[prefix + field] = np.copy(value)
 
     walk(alloc.compiled_record(), "")
