@@ -81,11 +81,7 @@ def check_run_folder(
     except FileNotFoundError:
         return {}
     if stat.S_ISLNK(mode):
-        raise NotOwnedError(
-            folder,
-            f"{folder} is a symbolic link; evalloc writes a run only into a real folder "
-            "(give the link's target, or another path)",
-        )
+        refuse_link(folder, "a run")
     if not stat.S_ISDIR(mode):
         raise NotOwnedError(folder, f"{folder} is a file, not a run folder; evalloc leaves it")
     entries = sorted(os.scandir(folder), key=lambda e: e.name)
@@ -197,6 +193,22 @@ def _vouched(marker: dict[str, Any] | None) -> dict[str, set[str]]:
     return out
 
 
+def refuse_link(path: Path, what: str) -> None:
+    """Raise :class:`NotOwnedError` when ``path`` is a symbolic link: evalloc never
+    writes through one (the link's target may be anyone's).
+
+    Args:
+        path: the folder evalloc would write.
+        what: what it would write there ("a grid", "a report", "a run").
+    """
+    if os.path.islink(path):
+        raise NotOwnedError(
+            Path(path),
+            f"{path} is a symbolic link; evalloc writes {what} only into a real folder "
+            "(give the link's target, or another path)",
+        )
+
+
 def refuse_inside_a_run(path: Path, what: str, include_self: bool = True) -> None:
     """Raise :class:`NotOwnedError` when ``path`` lies inside a run folder.
 
@@ -241,12 +253,7 @@ def check_results_folder(results: Path) -> None:
         NotOwnedError: naming the file that makes the folder someone else's.
     """
     results = Path(results)
-    if os.path.islink(results):
-        raise NotOwnedError(
-            results,
-            f"{results} is a symbolic link; evalloc writes a grid only into a real folder "
-            "(give the link's target, or another path)",
-        )
+    refuse_link(results, "a grid")
     refuse_inside_a_run(results, "a grid")
     if not results.exists():
         return

@@ -14,6 +14,7 @@ from evalloc.experiments.storage.ownership import (
     NotOwnedError,
     is_run_folder,
     refuse_inside_a_run,
+    refuse_link,
 )
 from evalloc.experiments.storage.run_format import REPORT_FORMAT, REPORT_MARKER, json_format
 
@@ -54,12 +55,7 @@ def check_report_folder(out: Path) -> None:
             file that is a link or a folder.
     """
     out = Path(out)
-    if os.path.islink(out):
-        raise NotOwnedError(
-            out,
-            f"{out} is a symbolic link; evalloc writes a report only into a real folder "
-            "(give the link's target, or another path)",
-        )
+    refuse_link(out, "a report")
     refuse_inside_a_run(out, "a report")
     if os.path.exists(out) and not out.is_dir():
         raise ValueError(f"report folder {out} is a file; give a folder path")
