@@ -6,8 +6,10 @@ until the episode ends. The ES perturbs the torch module's parameters; an ELU ne
 has no compiled counterpart, so each candidate runs as a torch callable (a plain
 ``Linear``/``Tanh`` stack would run as a compiled Network instead).
 
-Run:  python examples/05_gymnasium_torch_general_path.py
+Run:  python examples/05_gymnasium_torch_general_path.py [--generations 15]
 """
+
+import argparse
 
 import numpy as np
 import torch
@@ -16,6 +18,10 @@ from evalloc.allocators import make_allocator
 from evalloc.domains.generic import GymDomain
 from evalloc.runtime import run_online
 from evalloc.searchers.es import EvolutionStrategy
+
+parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+parser.add_argument("--generations", type=int, default=15, help="generations of the ES")
+args = parser.parse_args()
 
 domain = GymDomain("CartPole-v1")  # 4 inputs, 2 actions (argmax of the outputs)
 torch.manual_seed(0)  # the module's initial weights are the user's
@@ -33,7 +39,7 @@ record = run_online(
     searcher,
     make_allocator("softmax", tau=50.0),
     domain,
-    generations=15,
+    generations=args.generations,
     episodes_per_generation=100,
     seed=0,
     champion_episodes=20,

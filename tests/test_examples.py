@@ -26,7 +26,11 @@ CASES = {
     "02_pycma_drop_in.py": ("", "pycma's final mean over 1,000 further episodes", ("cma",)),
     "03_nevergrad_adapter.py": ("", "champion over 1,000 further episodes", ("nevergrad",)),
     "04_neat_python_adapter.py": ("", "best genome over 1,000 further episodes", ("neat",)),
-    "05_gymnasium_torch_general_path.py": ("", "champion over 20 further episodes", ("torch",)),
+    "05_gymnasium_torch_general_path.py": (
+        "--generations 2",
+        "champion over 20 further episodes",
+        ("torch",),
+    ),
     "06_compare_searchers.py": (
         f"{SMALL_NEAT} --runs 2 --champion-episodes 10 --domains mountain-car "
         "--searchers neat cma --allocators uniform ie --versus neat",
