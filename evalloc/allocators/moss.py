@@ -65,6 +65,34 @@ class RankedCounts(NamedTuple):
     #   count went down (or NaN) this generation, else 0]
 
 
+class AdaBonuses(NamedTuple):
+    """Ada-UCB's bonus per unit sigma, ``b_i = sqrt(c log+(e / H_i) / n_i)``, kept
+    between picks with the bounds that spare a new one (:func:`ada_bonuses`): a pick
+    changes one or two effective counts, so most ``b_i`` are as they were.
+
+    - ``ranks`` keeps the effective counts sorted (:class:`RankedCounts`);
+    - ``bonus[i]`` is ``b_i`` as computed at rank ``rank[i]`` (the number of smaller
+      counts). ``H_i = n_i (K - r) + sqrt(n_i) root_prefix[r]`` is the same float as
+      long as ``n_i`` is and no rank up to ``r`` moved, so ``b_i`` is recomputed only
+      when ``n_i`` changed or a count at or below its rank did (:func:`open_bonuses`),
+      bit for bit the float a computation from scratch gives;
+    - two upper bounds on ``b_i`` (:func:`bonus_ceiling`) spare most of the others a
+      new one. ``H_i >= n_i`` (the ``j = i`` term), so MOSS's bonus with ``H = n_i``,
+      which depends on ``n_i`` alone, is one (``width``, times ``1 + 1e-9``, above any
+      rounding of the log). And while no effective count went down this generation
+      (none does without a prior: a pick moves one from pending to observed), every
+      ``H_i`` only grew and every ``n_i`` too, so the last ``b_i`` computed, widened
+      past the rounding of ``H_i``'s sum and of the log (``cap``), is another.
+
+    Ada-UCB's index and Thompson sampling's clip read them (:func:`ada_bonus`)."""
+
+    ranks: RankedCounts  # the effective counts, sorted
+    width: np.ndarray  # (K,) float64: MOSS's bonus per unit sigma with H_i = n_i, a bound
+    bonus: np.ndarray  # (K,) float64: the bonus per unit sigma at H_i, as last computed
+    rank: np.ndarray  # (K,) int64: the rank H_i was computed at (K: bonus out of date)
+    cap: np.ndarray  # (K,) float64: that bonus widened past rounding (inf: none yet)
+
+
 class MOSSState(NamedTuple):
     """The per-generation record of :class:`MOSS`."""
 
@@ -85,11 +113,7 @@ class AdaUCBState(NamedTuple):
     cursor: np.ndarray  # (1,) int64: position in warm
     prior: PriorRecord  # the generation's prior (zeros without one)
     c: float  # the exploration constant
-    ranks: RankedCounts  # the effective counts, sorted
-    width: np.ndarray  # (K,) float64: MOSS's bonus per unit sigma with H_i = n_i, a bound
-    bonus: np.ndarray  # (K,) float64: the bonus per unit sigma at H_i, as last computed
-    rank: np.ndarray  # (K,) int64: the rank H_i was computed at (K: bonus out of date)
-    cap: np.ndarray  # (K,) float64: that bonus widened past rounding (inf: none yet)
+    kept: AdaBonuses  # the bonuses kept between picks
     mu: np.ndarray  # (K,) float64: scratch, posterior means
 
 
@@ -232,11 +256,7 @@ class AdaUCB(MOSS):
             self._cursor,
             self._prior_record,
             self.c,
-            ranked_counts(k),
-            np.zeros(k),
-            np.zeros(k),
-            np.full(k, k),
-            np.full(k, np.inf),
+            ada_bonuses(k),
             np.empty(k),
         )
 
@@ -278,91 +298,117 @@ def _ada_argmax(
     sigma: float,
     c: float,
     horizon: float,
-    ranks: RankedCounts,
-    width: np.ndarray,
-    bonus: np.ndarray,
-    rank: np.ndarray,
-    cap: np.ndarray,
+    kept: AdaBonuses,
     mu: np.ndarray,
 ) -> int:
-    """argmax of the Ada-UCB index, ``H_i`` from :func:`ada_confidence` (ties: the lowest
-    index). Means enter as ``(mean - center) * inv_scale``, as in :func:`_moss_argmax`.
+    """argmax of the Ada-UCB index ``mu_i + sigma b_i`` (ties: the lowest index), with
+    the bonuses ``b_i`` kept in ``kept`` (:class:`AdaBonuses`). Means enter as ``(mean
+    - center) * inv_scale``, as in :func:`_moss_argmax`.
 
-    The index is ``mu_i + sigma b_i`` with ``b_i`` the bonus per unit sigma, a log and
-    a square root of ``n_i`` and ``H_i``; a pick changes one or two effective counts,
-    so most ``b_i`` are as they were, and are kept:
-
-    - ``ranks`` keeps the effective counts sorted (:class:`RankedCounts`);
-    - ``bonus[i]`` is ``b_i`` as computed at rank ``rank[i]`` (the number of smaller
-      counts). ``H_i = n_i (K - r) + sqrt(n_i) root_prefix[r]`` is the same float as
-      long as ``n_i`` is and no rank up to ``r`` moved, so ``b_i`` is recomputed only
-      when ``n_i`` changed or a count at or below its rank did (a float: bit for bit);
-    - two bounds on ``b_i`` spare most of the others a new one. ``H_i >= n_i`` (the
-      ``j = i`` term), so MOSS's bonus with ``H = n_i``, which depends on ``n_i`` alone,
-      kept in ``width`` (times ``1 + 1e-9``, above any rounding of the log), is one.
-      And while no effective count went down this generation (none does without a
-      prior: a pick moves one from pending to observed), ``H_i`` only grew and ``n_i``
-      too, so the last ``b_i`` computed, widened past the rounding of ``H_i``'s sum
-      and of the log (``cap``), is another. A candidate whose bound cannot beat the best
-      index so far needs no new ``b_i``; the kept indices are scanned first, so the bar
-      is high when the others are.
-
+    The candidates whose bonus is kept go first: their indices set the bar that the
+    others' bounds (:func:`bonus_ceiling`) must pass before their bonus is recomputed.
     The pick is the plain scan's in index order (tests/allocators/test_index_kernels.py).
     """
     k = mean.shape[0]
     s2 = sigma * sigma
     plain = center == 0.0 and inv_scale == 1.0
-    last_n = ranks.n
     eligible = False
+    last_n, width, rank, bonus, cap = kept.ranks.n, kept.width, kept.rank, kept.bonus, kept.cap
     for i in range(k):
         n0 = prior_precision[i] * s2
         ni = n0 + count[i] + pending[i] if (count[i] > 0 or n0 > 0.0) else 0.0
         if ni != last_n[i]:
-            if ni > 0.0:
-                width[i] = bonus_width(c, horizon, ni, ni) * _ABOVE_ROUNDING
-            set_count(ranks, i, ni)
-            rank[i] = k
+            note_count(kept, i, ni, c, horizon)
         if ni > 0.0:  # (a NaN count's index is NaN, never picked)
             m = standardized(mean[i], count[i], center, inv_scale, plain)
             mu[i] = shrunk_mean(n0, prior_mean[i], count[i], m)
             eligible = True
     if not eligible:
         return -1
-    moved = ranks.stale[0]  # the first rank that moved since the last pick (-1: all)
-    ranked, root_prefix = refresh_ranks(ranks)
-    # First the candidates whose bonus is kept: their indices set the bar that the
-    # others' bounds must pass before their bonus is recomputed.
+    ranked, root_prefix = open_bonuses(kept)
+    grew = kept.ranks.stale[2] == 0
     best = -1
     best_index = -np.inf
     for i in range(k):
-        if rank[i] >= moved:
-            rank[i] = k  # its H_i may have changed
-        elif last_n[i] > 0.0:
+        if rank[i] < k and last_n[i] > 0.0:
             index = mu[i] + sigma * bonus[i]  # ucb_index(mu, sigma, c, horizon, H_i, n_i)
             if index > best_index:
                 best = i
                 best_index = index
-    grew = ranks.stale[2] == 0  # every count only grew: the caps are bounds
     for i in range(k):
-        ni = last_n[i]
-        if rank[i] < k or not ni > 0.0:
+        if rank[i] < k or not last_n[i] > 0.0:
             continue
-        ceiling = min(width[i], cap[i]) if grew else width[i]
-        bound = mu[i] + sigma * ceiling
+        bound = mu[i] + sigma * bonus_ceiling(width[i], cap[i], grew)
         if not (bound > best_index or (bound == best_index and i < best)):
             continue  # (a NaN bound: the index is NaN too)
-        r = np.searchsorted(ranked, ni)  # first rank with n_j >= n_i
-        b = bonus_width(c, horizon, ada_confidence_at(ni, r, ranked, root_prefix), ni)
-        bonus[i] = b
-        rank[i] = r
-        # H_i's sum of K + 4 rounded terms is within (2 K + 8) 2^-53 of the exact one
-        # (relatively), which moves the log by as much: 1e-12 (K + 1) covers it.
-        cap[i] = b * _ABOVE_ROUNDING + math.sqrt(c * 1e-12 * (k + 1) / ni)
-        index = mu[i] + sigma * b
+        index = mu[i] + sigma * ada_bonus(kept, i, c, horizon, ranked, root_prefix)
         if index > best_index or (index == best_index and i < best):
             best = i
             best_index = index
     return best
+
+
+def ada_bonuses(k: int) -> AdaBonuses:
+    """An :class:`AdaBonuses` for K candidates with no effective count yet."""
+    return AdaBonuses(ranked_counts(k), np.zeros(k), np.zeros(k), np.full(k, k), np.full(k, np.inf))
+
+
+@numba.njit(cache=True)
+def note_count(kept: AdaBonuses, i: int, ni: float, c: float, horizon: float) -> None:
+    """Candidate i's effective count at this pick is ``ni`` (0: no return, no prior),
+    not the one kept (the callers test that inline: it is the rare case)."""
+    if ni > 0.0:
+        kept.width[i] = bonus_width(c, horizon, ni, ni) * _ABOVE_ROUNDING
+    set_count(kept.ranks, i, ni)
+    kept.rank[i] = kept.rank.shape[0]
+
+
+@numba.njit(cache=True, inline="always")
+def open_bonuses(kept: AdaBonuses) -> tuple[np.ndarray, np.ndarray]:
+    """After every :func:`note_count` of a pick: the sorted counts and their root
+    prefix sums brought up to date, and every bonus whose ``H_i`` may have changed
+    marked out of date. Returns ``(ranked, root_prefix)`` for :func:`ada_bonus`."""
+    moved = kept.ranks.stale[0]  # the first rank that moved since the last pick (-1: all)
+    ranked, root_prefix = refresh_ranks(kept.ranks)
+    rank = kept.rank
+    k = rank.shape[0]
+    for i in range(k):
+        if rank[i] >= moved:
+            rank[i] = k
+    return ranked, root_prefix
+
+
+@numba.njit(cache=True, inline="always")
+def bonus_ceiling(width: float, cap: float, grew: bool) -> float:
+    """An upper bound, with no log, on the bonus of a candidate whose bonus is out of
+    date: its ``width`` and, if every count only grew (``kept.ranks.stale[2] == 0``),
+    its ``cap``."""
+    return min(width, cap) if grew else width
+
+
+@numba.njit(cache=True, inline="always")
+def ada_bonus(
+    kept: AdaBonuses,
+    i: int,
+    c: float,
+    horizon: float,
+    ranked: np.ndarray,
+    root_prefix: np.ndarray,
+) -> float:
+    """Candidate i's bonus per unit sigma, ``bonus_width(c, horizon, H_i, n_i)`` (kept,
+    or computed and kept), after :func:`open_bonuses`."""
+    k = kept.rank.shape[0]
+    if kept.rank[i] < k:
+        return kept.bonus[i]
+    ni = kept.ranks.n[i]
+    r = np.searchsorted(ranked, ni)  # first rank with n_j >= n_i
+    b = bonus_width(c, horizon, ada_confidence_at(ni, r, ranked, root_prefix), ni)
+    kept.bonus[i] = b
+    kept.rank[i] = r
+    # H_i's sum of K + 4 rounded terms is within (2 K + 8) 2^-53 of the exact one
+    # (relatively), which moves the log by as much: 1e-12 (K + 1) covers it.
+    kept.cap[i] = b * _ABOVE_ROUNDING + math.sqrt(c * 1e-12 * (k + 1) / ni)
+    return b
 
 
 _ABOVE_ROUNDING = 1.0 + 1e-9  # widens a bound past the log's rounding (below 1e-15)
@@ -504,8 +550,7 @@ def _ada_choose(state: AdaUCBState, rng: np.random.Generator) -> int:
         return i
     horizon = float(s.budget)
     return _ada_argmax(s.mean, s.counts, s.pending, 0.0, 1.0, state.prior.mean, precision,
-                       sigma, state.c, horizon, state.ranks, state.width, state.bonus, state.rank,
-                       state.cap, state.mu)  # fmt: skip
+                       sigma, state.c, horizon, state.kept, state.mu)  # fmt: skip
 
 
 @numba.njit(cache=True)
