@@ -58,9 +58,15 @@ import numpy as np
 from evalloc.allocators import compiled_rule
 from evalloc.allocators.base import AFTER_WARM_UP, Prior, StatsRecord
 from evalloc.allocators.moss import (
+    AdaBonuses,
+    ada_bonus,
+    ada_bonuses,
     ada_confidence,
     ada_confidence_reference,
     ada_ranks,
+    bonus_ceiling,
+    note_count,
+    open_bonuses,
     ucb_index,
 )
 from evalloc.allocators.prior_aware import (
@@ -84,7 +90,9 @@ class ThompsonState(NamedTuple):
     warm: np.ndarray  # (m,) int64: the warm-up order
     cursor: np.ndarray  # (1,) int64: position in warm
     prior: PriorRecord  # the generation's prior (zeros without one)
-    n: np.ndarray  # (K,) float64: scratch, effective counts
+    n: np.ndarray  # (K,) float64: scratch, effective counts (MOSS's clip)
+    mu: np.ndarray  # (K,) float64: scratch, posterior means
+    kept: AdaBonuses  # Ada-UCB's clip: its bonuses kept between picks
     uniforms: np.ndarray  # (capacity,) float64: uniforms fetched from the generator
     window: np.ndarray  # (2,) int64: [next unused uniform, uniforms held]
     prior_dof: float  # the noise prior's degrees of freedom
@@ -153,6 +161,8 @@ class ThompsonSampling(PriorAwareAllocator):
         k = self._stats.n_candidates
         need, fresh = _needs(k)
         self._n = np.empty(k)  # scratch for the kernel
+        self._mu = np.empty(k)
+        self._kept = ada_bonuses(k)
         # A refill keeps the fewer than `need` unused uniforms and appends `fresh` ones.
         self._uniforms = np.zeros(need - 1 + fresh)
         self._window = np.zeros(2, dtype=np.int64)
@@ -162,6 +172,8 @@ class ThompsonSampling(PriorAwareAllocator):
             self._cursor,
             self._prior_record,
             self._n,
+            self._mu,
+            self._kept,
             self._uniforms,
             self._window,
             self.prior_dof,
@@ -207,6 +219,8 @@ class ThompsonSampling(PriorAwareAllocator):
                 u[:held],
                 pos,
                 self._n,
+                self._mu,
+                self._kept,
             )
             if arm >= 0:
                 window[0] = after
@@ -408,31 +422,52 @@ def _thompson_draw(
     u: np.ndarray,
     pos: int,
     n_eff: np.ndarray,
+    mus: np.ndarray,
+    kept: AdaBonuses,
 ) -> tuple[int, int]:
     """argmax of one posterior draw per eligible arm, each clipped at the arm's MOSS
     (``clip == 1``) or Ada-UCB (``clip == 2``) index; (-1, pos) if the uniforms ran out.
 
     Returns enter as ``(mean - center) * inv_scale`` and ``m2 * m2_root * m2_root``
-    (exact for 0, 1 and 1), in the units of the priors and ``noise_var``."""
+    (exact for 0, 1 and 1), in the units of the priors and ``noise_var``. ``n_eff`` and
+    ``mus`` are scratch; Ada-UCB's clip keeps its bonuses in ``kept``
+    (:class:`~evalloc.allocators.moss.AdaBonuses`)."""
     k = mean.shape[0]
     plain = center == 0.0 and inv_scale == 1.0
     alpha0 = 0.5 * prior_dof
     beta0 = 0.5 * prior_dof * noise_var
     sigma = math.sqrt(noise_var)
-    ranked, root_prefix = _effective_counts(count, pending, prior_precision, noise_var, clip, n_eff)
+    ada = clip == 2
+    if ada:
+        n_eff = kept.ranks.n  # the effective counts of this pick, as note_count keeps them
+    width, cap, rank = kept.width, kept.cap, kept.rank
+    ranked, root_prefix = n_eff, n_eff  # (read by Ada-UCB's clip only)
+    grew = False
     # The index bounds each clipped draw, so an arm whose bound is below the best draw
     # so far cannot win: it is skipped without a draw (the pick's distribution is
     # unchanged). Drawing the arm with the highest posterior mean first makes most
-    # arms skippable, so a select costs a few t-draws instead of K.
+    # arms skippable, so a select costs a few t-draws instead of K. With Ada-UCB's
+    # clip, a bound on the index (moss.bonus_ceiling, no log) is tried before the index.
     first = -1
     first_mu = -np.inf
     for i in range(k):
         kappa0 = prior_precision[i] * noise_var
-        if kappa0 + count[i] > 0.0:
+        eligible = kappa0 + count[i] > 0.0
+        ni = kappa0 + count[i] + pending[i] if eligible else 0.0
+        if ada:
+            if ni != n_eff[i]:
+                note_count(kept, i, ni, clip_c, horizon)
+        else:
+            n_eff[i] = ni
+        if eligible:
             x = standardized(mean[i], count[i], center, inv_scale, plain)
-            m = shrunk_mean(kappa0, prior_mean[i], count[i], x)
+            m = shrunk_mean(kappa0, prior_mean[i], count[i], x)  # Eq. (86)
+            mus[i] = m
             if m > first_mu:
                 first, first_mu = i, m
+    if ada:
+        ranked, root_prefix = open_bonuses(kept)
+        grew = kept.ranks.stale[2] == 0
     best = -1
     best_draw = -np.inf
     for step in range(k + 1):
@@ -449,16 +484,21 @@ def _thompson_draw(
         kappa = kappa0 + n  # Eq. (86)
         if not kappa > 0.0:
             continue
-        x = standardized(mean[i], n, center, inv_scale, plain)
-        mu = shrunk_mean(kappa0, prior_mean[i], n, x)  # Eq. (86)
+        mu = mus[i]
         bound = np.inf
         if clip > 0:  # MOTS: never more optimistic than the index
             ni = n_eff[i]
             if not ni > 0.0:
                 continue
-            bound = _clip_bound(mu, sigma, ni, k, clip, clip_c, horizon, ranked, root_prefix)
+            if ada:
+                if rank[i] == k and mu + sigma * bonus_ceiling(width[i], cap[i], grew) <= best_draw:
+                    continue  # the index is at most this bound
+                bound = mu + sigma * ada_bonus(kept, i, clip_c, horizon, ranked, root_prefix)
+            else:
+                bound = _clip_bound(mu, sigma, ni, k, clip, clip_c, horizon, n_eff, n_eff)
             if bound <= best_draw:
                 continue
+        x = standardized(mean[i], n, center, inv_scale, plain)
         alpha = alpha0 + 0.5 * n  # Eq. (88)
         d = x - prior_mean[i]
         beta = beta0 + 0.5 * (m2[i] * m2_root * m2_root) + 0.5 * kappa0 * n * d * d / kappa  # (89)
@@ -498,7 +538,7 @@ def _choose_compiled(state: ThompsonState, rng: np.random.Generator) -> int:
         arm, after = _thompson_draw(s.mean, s.counts, s.m2, s.pending, 0.0, 1.0, 1.0,
                                     state.prior.mean, precision, var, state.prior_dof,
                                     state.clip, state.clip_c, float(s.budget), u[:held], pos,
-                                    state.n)  # fmt: skip
+                                    state.n, state.mu, state.kept)  # fmt: skip
         if arm >= 0:
             window[0] = after
             return arm

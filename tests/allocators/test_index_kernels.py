@@ -21,6 +21,7 @@ from evalloc.allocators import (
     KnowledgeGradient,
     Prior,
     moss,
+    thompson,
 )
 from evalloc.allocators.prior_aware import shrunk_mean, standardized, warm_up_order
 
@@ -292,3 +293,87 @@ def test_the_kept_bonuses_follow_any_sequence_of_counts():
             sigma = float(rng.choice([0.5, 1.0])) if rng.random() < 0.3 else 1.0
             args = (mean, count, pending, 0.0, 1.0, prior_mean, precision, sigma, 0.3, horizon)
             assert moss._ada_argmax(*args, *kept) == _plain_ada(*args)
+
+
+@numba.njit
+def _plain_thompson(mean, count, m2, pending, prior_mean, prior_precision, noise_var, prior_dof,
+                    clip, clip_c, horizon, u, pos):  # fmt: skip
+    """Thompson sampling's draw from scratch (the counts sorted anew, every clip index
+    computed): the arm and the position in the uniforms."""
+    k = mean.shape[0]
+    sigma = np.sqrt(noise_var)
+    n_eff = np.empty(k)
+    ranked, root_prefix = thompson._effective_counts(
+        count, pending, prior_precision, noise_var, clip, n_eff
+    )
+    first, first_mu = -1, -np.inf
+    for i in range(k):
+        kappa0 = prior_precision[i] * noise_var
+        if kappa0 + count[i] > 0.0:
+            m = shrunk_mean(kappa0, prior_mean[i], count[i], mean[i])
+            if m > first_mu:
+                first, first_mu = i, m
+    best, best_draw = -1, -np.inf
+    for step in range(k + 1):
+        i = first if step == 0 else step - 1
+        if (step > 0 and i == first) or i < 0:
+            continue
+        n = float(count[i])
+        kappa0 = prior_precision[i] * noise_var
+        kappa = kappa0 + n
+        if not kappa > 0.0:
+            continue
+        mu = shrunk_mean(kappa0, prior_mean[i], n, mean[i])
+        bound = np.inf
+        if clip > 0:
+            if not n_eff[i] > 0.0:
+                continue
+            bound = thompson._clip_bound(mu, sigma, n_eff[i], k, clip, clip_c, horizon, ranked,
+                                         root_prefix)  # fmt: skip
+            if bound <= best_draw:
+                continue
+        alpha = 0.5 * prior_dof + 0.5 * n
+        d = mean[i] - prior_mean[i]
+        beta = 0.5 * prior_dof * noise_var + 0.5 * m2[i] + 0.5 * kappa0 * n * d * d / kappa
+        t, pos = thompson._polar_t(u, pos, 2.0 * alpha)
+        if np.isnan(t):
+            return -1, pos
+        draw = min(mu + np.sqrt(beta / (alpha * kappa)) * t, bound)
+        if draw > best_draw:
+            best, best_draw = i, draw
+    return best, pos
+
+
+@pytest.mark.parametrize("clip", [2, 1])
+def test_thompsons_kept_clip_draws_what_a_draw_from_scratch_draws(clip):
+    """Thompson sampling's kernel, keeping Ada-UCB's clip bonuses between picks, on
+    arbitrary successive states: the same arm from the same uniforms, and the same
+    uniforms used, as a draw from scratch."""
+    rng = np.random.default_rng(2)
+    for _ in range(200):
+        k = int(rng.integers(1, 12))
+        count = rng.integers(0, 4, k)
+        pending = np.zeros(k, dtype=np.int64)
+        mean = rng.normal(0.0, 0.3, k)
+        m2 = rng.uniform(0.0, 2.0, k) * (count > 1)
+        precision = np.where(rng.random(k) < 0.2, rng.uniform(0.1, 2.0, k), 0.0)
+        prior_mean = rng.normal(0.0, 0.3, k)
+        alloc = thompson.ThompsonSampling()
+        alloc.start(k, 10 * k)
+        horizon = float(rng.integers(k, 40 * k))
+        u = rng.random(4000)
+        for _ in range(60):
+            grow_only = rng.random() < 0.5
+            for _ in range(int(rng.choice([1, 1, 2, 3]))):
+                i = int(rng.integers(k))
+                step = int(rng.choice([1, 1, 3] if grow_only else [-2, -1, 1, 3]))
+                count[i] = max(count[i] + step, 0)
+                mean[i] = rng.normal(0.0, 0.3)
+                m2[i] = rng.uniform(0.0, 2.0) if count[i] > 1 else 0.0
+            pos = int(rng.integers(0, 2000))
+            var = float(rng.choice([0.25, 1.0])) if rng.random() < 0.3 else 1.0
+            args = (mean, count, m2, pending)
+            rest = (prior_mean, precision, var, 4.0, clip, 0.25, horizon, u, pos)
+            got = thompson._thompson_draw(*args, 0.0, 1.0, 1.0, *rest, alloc._n, alloc._mu,
+                                          alloc._kept)  # fmt: skip
+            assert got == _plain_thompson(*args, *rest)
