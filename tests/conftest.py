@@ -8,7 +8,10 @@ the other's machine code. A fresh clone (CI) or an edited kernel's file has no v
 so before the workers start, the controlling process runs ``evalloc warm-up`` (every
 domain kernel, allocator rule and compiled generation loop, :mod:`evalloc.warmup`) in one
 process of its own; the workers then load what it cached. On a warm cache it costs a few
-seconds; serially (``-n 0``) it is skipped, as one process has no one to race.
+seconds, after a change to the kernels about 140 s of CPU (what the tests would compile
+anyway). It runs for the whole suite only (``python -m pytest`` without paths, as CI runs
+it): a run of a few named files would wait minutes for kernels it may not use.
+Serially (``-n 0``) it is skipped, as one process has no one to race.
 """
 
 from __future__ import annotations
@@ -23,8 +26,10 @@ _WARM_UP: dict[str, object] = {}
 
 
 def _runs_workers(config: pytest.Config) -> bool:
-    """Whether this is the controlling process of a parallel run (not a worker, not -n 0)."""
+    """Whether this is the controlling process of a parallel run of the whole suite."""
     if hasattr(config, "workerinput") or config.option.collectonly:
+        return False
+    if config.args_source != pytest.Config.ArgsSource.TESTPATHS:  # paths named: a part
         return False
     return bool(getattr(config.option, "numprocesses", 0)) and config.option.dist != "no"
 
