@@ -46,6 +46,7 @@ from evalloc.allocators.prior_aware import (
 
 _SQRT2 = math.sqrt(2.0)
 _INV_SQRT2PI = 1.0 / math.sqrt(2.0 * math.pi)
+_ABOVE_ROUNDING = 1.0 + 1e-6
 
 
 class KnowledgeGradientState(NamedTuple):
@@ -136,7 +137,12 @@ def kg_f(z: float) -> float:
     relative error below 1e-9 there; above it the direct form loses under 3 digits.
     """
     x = -z
-    phi = _INV_SQRT2PI * math.exp(-0.5 * x * x)
+    return kg_f_at(x, _INV_SQRT2PI * math.exp(-0.5 * x * x))
+
+
+@numba.njit(cache=True, inline="always")
+def kg_f_at(x: float, phi: float) -> float:
+    """:func:`kg_f` at ``z = -x`` given ``phi = phi(x)``, computed as :func:`kg_f` does."""
     if x < 15.0:
         return phi - x * 0.5 * math.erfc(x / _SQRT2)
     r = 1.0 / (x * x)
@@ -227,6 +233,7 @@ def _kg_argmax(
     # exp and erfc are skipped. The candidate with the largest mean goes first, since it
     # usually has the best index; then the others in order. The pick is the one the
     # plain scan in index order makes (tests/allocators/test_knowledge_gradient.py).
+    # A second bound, with the distance to the best other mean, spares most of the rest.
     best = -1
     best_index = -np.inf
     for t in range(-1, k):
@@ -238,12 +245,27 @@ def _kg_argmax(
             continue
         st = sigma / math.sqrt(ni * (ni + 1.0))
         m = mu[i]
+        other = second if i == arg_first else first
         if st > 0.0:
             bound = m + horizon * (st * _INV_SQRT2PI)
             if not (bound > best_index or (bound == best_index and i < best)):
                 continue
-        other = second if i == arg_first else first
-        index = m + horizon * kg_value(m, other, st)  # online KG decision
+            # A tighter bound, still without exp or erfc: f(-x) <= phi(x) / (1 + x^2)
+            # <= phi(0) / (1 + x^2) for x >= 0 (Mills' ratio, 1 - Phi(x) >= x phi(x) /
+            # (1 + x^2); Gordon 1941), widened by 1e-6 past kg_f's rounding (below
+            # 1e-13 relative, the cancellation of its two terms for x < 15 included).
+            x = abs(m - other) / st
+            bound = m + horizon * (st * (_INV_SQRT2PI * _ABOVE_ROUNDING / (1.0 + x * x)))
+            if not (bound > best_index or (bound == best_index and i < best)):
+                continue
+            phi = _INV_SQRT2PI * math.exp(-0.5 * x * x)  # and with phi(x) itself
+            bound = m + horizon * (st * (phi * _ABOVE_ROUNDING / (1.0 + x * x)))
+            if not (bound > best_index or (bound == best_index and i < best)):
+                continue
+            # kg_value(m, other, st), the same operations (x is kg_f's -z, bit for bit)
+            index = m + horizon * (st * kg_f_at(x, phi))  # online KG decision
+        else:
+            index = m + horizon * kg_value(m, other, st)
         if index > best_index or (index == best_index and i < best):
             best = i
             best_index = index
