@@ -16,6 +16,7 @@ BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 TINY: dict[str, str] = {  # script: the arguments of a tiny run
     "allocator_comparison.py": "bandits --seeds 2 --kalman-seeds 2",
     "allocator_overhead.py": "--generations 1",
+    "budget_rules.py": "--episodes 800 --seeds 1-1 --workers 1 --domains mountain-car",
     "domain_throughput.py": "--seconds 0.02 --repeats 1",
     "import_time.py": "--repeats 1",
     "neat_generation.py": "--fraction 0.01",
