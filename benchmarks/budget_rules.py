@@ -213,9 +213,10 @@ VARIANTS: dict[str, type[budget_module.AdaptiveBudget]] = {
 }
 
 
-def run(task: tuple[str, int, str, int, int]) -> tuple[float, float, int]:
-    """(on-line reward, champion, generations) of one CMA-ES run under a variant, or of
-    the fixed budget (``fixed-<allocator>``, ``e`` given as the cap)."""
+def run(task: tuple[str, int, str, int, int]) -> tuple[float, float, int, np.ndarray]:
+    """(on-line reward, champion, generations, each episode's return) of one CMA-ES run
+    under a variant, or of the fixed budget (``fixed-<allocator>``, ``e`` given as the
+    cap)."""
     variant, cap, domain, seed, episodes = task
     fixed = variant.startswith("fixed-")
     config = RunConfig(
@@ -232,7 +233,8 @@ def run(task: tuple[str, int, str, int, int]) -> tuple[float, float, int]:
     # make_budget builds the class the module names: the variant, for this run only.
     with mock.patch.object(budget_module, "AdaptiveBudget", VARIANTS.get(variant, MAIN)):
         result = execute_run(config)
-    return result.online_mean_return, float(result.champion_returns.mean()), len(result.generations)
+    champion = float(result.champion_returns.mean())
+    return result.online_mean_return, champion, len(result.generations), result.returns
 
 
 def main() -> None:
@@ -250,6 +252,9 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=16_000)
     parser.add_argument("--domains", nargs="+", default=list(DOMAINS), choices=DOMAINS)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument(
+        "--blocks", type=int, default=0, help="also the on-line reward per block of N episodes"
+    )
     args = parser.parse_args()
     first, _, last = args.seeds.partition("-")
     seeds = list(range(int(first), int(last or first) + 1))
@@ -269,7 +274,7 @@ def main() -> None:
     for domain in args.domains:
         base = np.array([outcomes[("main", 400, domain, s, args.episodes)][0] for s in seeds])
         for v, c in methods:
-            rows = np.array([outcomes[(v, c, domain, s, args.episodes)] for s in seeds])
+            rows = np.array([outcomes[(v, c, domain, s, args.episodes)][:3] for s in seeds])
             diff = rows[:, 0] - base
             half = (
                 stats.t.ppf(0.975, len(seeds) - 1) * diff.std(ddof=1) / math.sqrt(len(seeds))
@@ -283,6 +288,15 @@ def main() -> None:
                 f"| {domain} | {v} | {c} | {rows[:, 2].mean():.1f} | {rows[:, 0].mean():,.1f} "
                 f"| {rows[:, 1].mean():,.1f} | {shown} |"
             )
+
+    if args.blocks:
+        print(f"\nOn-line reward per block of {args.blocks:,} episodes (mean over seeds)\n")
+        for domain in args.domains:
+            for v, c in methods:
+                runs = [outcomes[(v, c, domain, s, args.episodes)][3] for s in seeds]
+                blocks = [r[: len(r) // args.blocks * args.blocks] for r in runs]
+                means = np.mean([b.reshape(-1, args.blocks).mean(axis=1) for b in blocks], axis=0)
+                print(f"{domain} {v} {c}: " + " ".join(f"{m:,.1f}" for m in means))
 
 
 if __name__ == "__main__":
